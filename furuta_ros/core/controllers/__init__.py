@@ -1,0 +1,168 @@
+"""Controllers, and their construction from ROS 2 parameters.
+
+``PARAMETER_SPECS`` is the one table of every controller parameter: name (under the controller
+type's prefix, e.g. ``dual_ann.lambda``), type, range, default and meaning. The controller node
+declares its parameters from it and the offline simulator validates parameter files with it.
+"""
+
+from dataclasses import dataclass
+import math
+
+from ..params import load_parameters, ParameterError, require_choice, require_float
+from ..params import require_int, section
+from .base import Controller
+from .baselines import Moreno, Sicard
+from .dual_ann import DualANN
+from .lqr import LQR
+
+CONTROLLER_TYPES = ('dual_ann', 'sign', 'shl', 'moreno', 'sicard', 'lqr')
+DEFAULT_CONTROLLER_FILE = 'controller.yaml'
+NODE_NAME = 'controller'
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One controller parameter: ROS name, constructor keyword, kind, range, default, meaning."""
+
+    name: str
+    kwarg: str
+    kind: str  # 'float', 'int', 'choice' or 'floats'
+    low: float
+    high: float
+    default: object
+    description: str
+    choices: tuple = ()
+    runtime: bool = False  # safe to change while running (a gain, not a size)
+
+
+def _f(name, default, description, low=0.0, high=math.inf, kwarg=None, runtime=True):
+    return Spec(name, kwarg or name, 'float', low, high, default, description, runtime=runtime)
+
+
+_INIT = (
+    Spec('init', 'init', 'choice', 0, 0, 'zero', 'initial weights: zero (as printed) or random',
+         ('zero', 'random')),
+    Spec('init_seed', 'init_seed', 'int', 0, 2 ** 31 - 1, 0, 'seed of the random weights'),
+    _f('init_scale', 0.1, 'random weights are uniform in [-scale, scale]', runtime=False),
+)
+
+_DUAL_ANN = (
+    Spec('hidden_neurons', 'hidden_neurons', 'int', 1, 1000, 7, 'H, SHL hidden neurons (4.2)'),
+    _f('lambda', 10.0, 'lambda of r (10), 1/s', kwarg='lam'),
+    _f('kv', 1.0, 'Kv of (18), N*m*s/rad'),
+    _f('f_w', 100.0, 'Fw of (25)'),
+    _f('f_v', 50.0, 'Fv of (25)'),
+    _f('k', 1.0, 'e-modification gain k of (25)'),
+    _f('f_b', 5.0, 'F_B of (32)'),
+    _f('f_alpha', 2.0, 'F_alpha of (32)'),
+    _f('k_alpha', 1.0, 'k_alpha of (32)'),
+    _f('delta', 2.0, 'delta of r_e (32), 1/s'),
+    _f('p', 0.02, 'p of alpha_bar (33), rad (not in the paper)'),
+    _f('eps', 0.01, 'epsilon of alpha_bar (33), rad (not in the paper)'),
+    _f('e1_delay_s', 0.01, 'delay of e1_delay in (45), s (not in the paper)', runtime=False),
+    _f('accel_filter_tau_s', 0.005, 'low-pass time constant of the arm-acceleration estimate',
+       runtime=False),
+    _f('sign_gain', 1.0, 'gain of sign(r) in U2 (48), N*m'),
+    Spec('sign_convention', 'sign_convention', 'choice', 0, 0, 'corrected',
+         'output sign of (34): corrected (ERRATA 4) or printed', ('corrected', 'printed')),
+) + _INIT
+
+_MORENO = (
+    Spec('hidden_neurons', 'hidden_neurons', 'int', 1, 1000, 10, 'L, hidden neurons'),
+    _f('kp', 1.05, 'kp of (41)'),
+    _f('delta', 0.035, 'delta of sign(y) in (41), N*m'),
+    _f('delta1', 3.0, 'Delta_1 of (42) (arm), 1/s'),
+    _f('delta2', 8.0, 'Delta_2 of (42) (pendulum), 1/s'),
+    _f('alpha', 1.0, 'alpha, e-modification gain'),
+    _f('n_gain', 1.05, 'N, output-layer adaptation gain'),
+    _f('r_gain', 8.53, 'R, input-layer adaptation gain'),
+) + _INIT
+
+_SICARD = (
+    Spec('hidden_neurons', 'hidden_neurons', 'int', 1, 1000, 6, 'hidden neurons'),
+    _f('lambda', 0.5, 'lambda of s (44)', 0.0, 1.0, kwarg='lam'),
+    _f('psi1', 20.0, 'psi_1 of (44) (arm), 1/s'),
+    _f('psi2', 30.0, 'psi_2 of (44) (pendulum), 1/s'),
+    _f('kd', 1.757, 'kD of (43)'),
+    _f('learning_rate', 1.0, 'back-propagation learning rate (not in the paper)'),
+) + _INIT
+
+_LQR = (
+    Spec('q_diag', 'q_diag', 'floats', 0.0, math.inf, (4.0, 400.0, 1.0, 0.25),
+         'diagonal of Q for [q0, q1, dq0, dq1]'),
+    _f('r_weight', 0.25, 'R, weight of u^2', runtime=False),
+)
+
+PARAMETER_SPECS = {
+    'dual_ann': _DUAL_ANN, 'sign': _DUAL_ANN, 'shl': _DUAL_ANN,
+    'moreno': _MORENO, 'sicard': _SICARD, 'lqr': _LQR,
+}
+# sign and shl are dual_ann with another corrective term: they share its parameters.
+PARAMETER_PREFIX = {'dual_ann': 'dual_ann', 'sign': 'dual_ann', 'shl': 'dual_ann',
+                    'moreno': 'moreno', 'sicard': 'sicard', 'lqr': 'lqr'}
+_CORRECTIVE = {'dual_ann': 'tanh', 'sign': 'sign', 'shl': 'none'}
+
+
+def _value(spec, values):
+    if spec.kind == 'float':
+        return require_float(values, spec.name, spec.low, spec.high, spec.default)
+    if spec.kind == 'int':
+        return require_int(values, spec.name, spec.low, spec.high, spec.default)
+    if spec.kind == 'choice':
+        return require_choice(values, spec.name, spec.choices, spec.default)
+    raw = values.get(spec.name, spec.default)
+    if not isinstance(raw, (list, tuple)):
+        raise ParameterError(f'parameter {spec.name!r} must be a list of numbers')
+    return tuple(require_float({spec.name: v}, spec.name, spec.low, spec.high) for v in raw)
+
+
+def controller_kwargs(controller_type, params):
+    """Return validated constructor keywords for ``controller_type`` from flat parameters."""
+    require_choice({'controller_type': controller_type}, 'controller_type', CONTROLLER_TYPES)
+    values = section(params, PARAMETER_PREFIX[controller_type])
+    known = {spec.name for spec in PARAMETER_SPECS[controller_type]}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ParameterError(f'unknown {controller_type} parameters: {unknown}')
+    kwargs = {spec.kwarg: _value(spec, values) for spec in PARAMETER_SPECS[controller_type]}
+    if controller_type in _CORRECTIVE:
+        kwargs['corrective'] = _CORRECTIVE[controller_type]
+    return kwargs
+
+
+def make_controller(controller_type, params, dt_s, plant=None, **overrides):
+    """
+    Build a controller from flat ROS parameters (the ``controller`` node's), with overrides.
+
+    :param controller_type: one of CONTROLLER_TYPES.
+    :param params: dict of dotted parameter names (``dual_ann.lambda``...), may be empty.
+    :param dt_s: the control period.
+    :param plant: PlantParams, required by ``lqr`` only.
+    :param overrides: constructor keywords that win over the parameters.
+    """
+    kwargs = controller_kwargs(controller_type, params)
+    kwargs.update(overrides)
+    max_torque = require_float(params, 'max_torque_nm', 0.0, default=math.inf, inclusive=False)
+    kwargs.setdefault('max_torque_nm', max_torque)
+    if controller_type in _CORRECTIVE:
+        controller = DualANN(dt_s, **kwargs)
+        controller.name = controller_type
+        return controller
+    if controller_type == 'moreno':
+        return Moreno(dt_s, **kwargs)
+    if controller_type == 'sicard':
+        return Sicard(dt_s, **kwargs)
+    if plant is None:
+        raise ParameterError('lqr is model-based: it needs the plant parameters')
+    return LQR(dt_s, plant, **kwargs)
+
+
+def load_controller(controller_type, dt_s, plant=None, files=(DEFAULT_CONTROLLER_FILE,),
+                    **overrides):
+    """Build a controller from parameter files (names in ``config/`` or paths)."""
+    return make_controller(controller_type, load_parameters(files, NODE_NAME), dt_s, plant,
+                           **overrides)
+
+
+__all__ = ['CONTROLLER_TYPES', 'Controller', 'DualANN', 'LQR', 'Moreno', 'PARAMETER_SPECS',
+           'Sicard', 'controller_kwargs', 'load_controller', 'make_controller']

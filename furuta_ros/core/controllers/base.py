@@ -1,0 +1,68 @@
+"""The interface every controller of the project implements."""
+
+import math
+
+
+class Controller:
+    """
+    A discrete-time controller fed with what a controller node sees, and nothing else.
+
+    ``step(t_s, q0, q1, dq0, dq1)`` takes the time stamp of a measurement and the measured joint
+    positions and velocities (rad, rad/s; the conventions of :mod:`furuta_ros.core.plant`) and
+    returns the arm torque in N*m. It never reads a clock, the true acceleration or the model
+    (except LQR, whose design is model-based by definition). After each step ``signals`` holds
+    the internal signals named by ``signal_names`` (for the controller-internals topic and the
+    analysis), as a list of floats.
+
+    Subclasses implement ``_reset()`` and ``_compute(dt_s, q0, q1, dq0, dq1) -> torque``.
+
+    :param dt_s: the nominal control period; used when two stamps do not give a valid period.
+    :param max_torque_nm: symmetric saturation of the output (``inf``: none).
+    """
+
+    name = 'controller'
+    signal_names = ()
+
+    def __init__(self, dt_s, max_torque_nm=math.inf):
+        if not dt_s > 0.0:
+            raise ValueError('dt_s must be > 0')
+        if not max_torque_nm > 0.0:
+            raise ValueError('max_torque_nm must be > 0')
+        self.dt_s = float(dt_s)
+        self.max_torque_nm = float(max_torque_nm)
+        self.reset()
+
+    def reset(self):
+        """Restore the state the controller had when it was built."""
+        self._last_t_s = None
+        self.signals = [0.0] * len(self.signal_names)
+        self._reset()
+
+    def _period(self, t_s):
+        # The measured period between stamps, falling back to the nominal one for the first
+        # sample and for a gap no digital controller at this rate should integrate across.
+        last, self._last_t_s = self._last_t_s, t_s
+        if last is None:
+            return self.dt_s
+        dt = t_s - last
+        return dt if 0.0 < dt < 10.0 * self.dt_s else self.dt_s
+
+    def step(self, t_s, q0, q1, dq0, dq1):
+        """Return the saturated arm torque in N*m for the measurement at ``t_s``."""
+        torque = self._compute(self._period(t_s), q0, q1, dq0, dq1)
+        limit = self.max_torque_nm
+        if torque > limit:
+            return limit
+        if torque < -limit:
+            return -limit
+        return torque
+
+    def signal_dict(self):
+        """Return the latest internal signals as a dict."""
+        return dict(zip(self.signal_names, self.signals))
+
+    def _reset(self):
+        raise NotImplementedError
+
+    def _compute(self, dt_s, q0, q1, dq0, dq1):
+        raise NotImplementedError

@@ -1,0 +1,116 @@
+"""Performance metrics of section 4.3, and a few a control engineer asks for next.
+
+All functions take sampled signals (numpy arrays, uniform or not in time) and are the single
+implementation the offline experiments and the bag analysis share.
+"""
+
+import math
+
+import numpy as np
+
+SETTLING_BAND = 0.02
+
+
+def max_abs_in_window(t, y, t_start, t_end):
+    """
+    Return max |y(t)| over samples with ``t_start < t < t_end`` (open interval, as Table 2).
+
+    None if no sample lies in the window.
+    """
+    mask = (t > t_start) & (t < t_end)
+    if not np.any(mask):
+        return None
+    return float(np.max(np.abs(y[mask])))
+
+
+def rms(y):
+    """Return the root mean square of the samples of ``y`` (uniform sampling)."""
+    y = np.asarray(y, dtype=float)
+    return float(np.sqrt(np.mean(y * y))) if y.size else None
+
+
+def settling_time(t, y, final=0.0, band_fraction=SETTLING_BAND):
+    """
+    Return the 2 % settling time of ``y`` towards ``final``.
+
+    The band is ``band_fraction * |y(t_0) - final|`` around ``final`` (2 % of the initial
+    deviation; for q1 from 30 deg to upright, +-0.6 deg). The settling time is the earliest
+    sample time t_k, measured from t_0, with ``|y_j - final| <= band`` for every j >= k: the
+    signal crosses into the band and stays. 0 if it never leaves the band; None if the last
+    sample is outside it (not settled within the record) or the initial deviation is zero.
+    """
+    deviation = np.abs(np.asarray(y, dtype=float) - final)
+    band = band_fraction * deviation[0]
+    if band <= 0.0:
+        return None
+    outside = np.nonzero(deviation > band)[0]
+    if outside.size == 0:
+        return 0.0
+    last = outside[-1]
+    if last == deviation.size - 1:
+        return None
+    return float(t[last + 1] - t[0])
+
+
+def total_variation(u):
+    """Return sum |u_{k+1} - u_k|, N*m (a measure of chattering)."""
+    return float(np.sum(np.abs(np.diff(u))))
+
+
+def integral_square(t, u):
+    """
+    Return the integral of u^2 dt for a zero-order-held u (N^2*m^2*s).
+
+    Sample u_k is held over [t_k, t_{k+1}), so the integral is exactly sum u_k^2 (t_{k+1} - t_k);
+    the last sample holds over no interval.
+    """
+    u = np.asarray(u, dtype=float)
+    return float(np.sum(u[:-1] ** 2 * np.diff(t)))
+
+
+def peak_abs(u):
+    """Return max |u|."""
+    return float(np.max(np.abs(u)))
+
+
+def arm_drift_rate(t, q0):
+    """Return the mean arm rate over the second half of the record, rad/s."""
+    half = len(t) // 2
+    span = t[-1] - t[half]
+    return float((q0[-1] - q0[half]) / span) if span > 0.0 else None
+
+
+def _deg(value):
+    return None if value is None else math.degrees(value)
+
+
+def paper_metrics(t, q0, q1, u):
+    """
+    Return the metrics of a run as the ``results.json`` fields (angles in deg).
+
+    e1 = -q1 (eq. 2). Windows are relative to the start of the record.
+    """
+    t = np.asarray(t, dtype=float) - t[0]
+    e1 = -np.asarray(q1, dtype=float)
+    return {
+        'max_e1_5_10_deg': _deg(max_abs_in_window(t, e1, 5.0, 10.0)),
+        'max_e1_2_10_deg': _deg(max_abs_in_window(t, e1, 2.0, 10.0)),
+        'rms_e1_deg': _deg(rms(e1)),
+        'settling_time_s': settling_time(t, q1),
+        'tv_u': total_variation(u),
+        'int_u2': integral_square(t, u),
+        'peak_u_nm': peak_abs(u),
+        'final_q0_deg': _deg(float(q0[-1])),
+        'arm_drift_deg_s': _deg(arm_drift_rate(t, q0)),
+    }
+
+
+METRIC_FIELDS = ('max_e1_5_10_deg', 'max_e1_2_10_deg', 'rms_e1_deg', 'settling_time_s', 'tv_u',
+                 'int_u2', 'peak_u_nm', 'final_q0_deg')
+
+
+def empty_metrics():
+    """Return the metric fields of a run that fell: every metric is None."""
+    fields = dict.fromkeys(METRIC_FIELDS)
+    fields['arm_drift_deg_s'] = None
+    return fields

@@ -1,0 +1,162 @@
+"""The offline closed-loop simulator: the graph's maths without the graph.
+
+Timing (the same as the plant simulator node in lockstep mode): at step k, t_k = k / rate, the
+controller receives the state x_k and returns u_k; u_k and the disturbance d(t_k) are held over
+[t_k, t_{k+1}) (zero-order hold) while RK4 integrates the plant with ``substeps`` substeps.
+Samples k = 0 .. N are recorded (N = duration * rate), so the run ends with t = duration.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .plant import rk4_step
+
+JOINTS = ('arm_joint', 'pendulum_joint')
+
+
+@dataclass(frozen=True)
+class Pulse:
+    """
+    A rectangular torque pulse on one joint: ``torque_nm`` for start_s <= t < start_s + duration.
+
+    The paper's disturbance (section 4.3) is 0.5 N*m on the pendulum joint for 0.1 s.
+    """
+
+    start_s: float
+    duration_s: float
+    torque_nm: float
+    joint: str = 'pendulum_joint'
+
+    def __post_init__(self):
+        """Reject a pulse that names no joint or has a negative duration."""
+        if self.joint not in JOINTS:
+            raise ValueError(f'pulse joint must be one of {JOINTS}, got {self.joint!r}')
+        if self.duration_s < 0.0:
+            raise ValueError('pulse duration must be >= 0')
+
+    def torques(self, t_s):
+        """Return the (arm, pendulum) torques at ``t_s``."""
+        on = self.start_s <= t_s < self.start_s + self.duration_s
+        torque = self.torque_nm if on else 0.0
+        return (torque, 0.0) if self.joint == 'arm_joint' else (0.0, torque)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """
+    One closed-loop experiment.
+
+    :param initial_state: (q0, q1, dq0, dq1) in rad, rad/s; the paper's is q1 = 30 deg.
+    :param disturbances: Pulse objects, summed.
+    :param fall_limit_rad: |q1| beyond which the run stops and counts as fallen.
+    """
+
+    name: str = 'nominal'
+    duration_s: float = 10.0
+    control_rate_hz: float = 1000.0
+    substeps: int = 1
+    initial_state: tuple = (0.0, math.radians(30.0), 0.0, 0.0)
+    disturbances: tuple = ()
+    fall_limit_rad: float = math.pi / 2.0
+
+    @property
+    def dt_s(self):
+        """The control period."""
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def steps(self):
+        """N, the number of control periods in the run."""
+        return int(round(self.duration_s * self.control_rate_hz))
+
+    def disturbance(self, t_s):
+        """Return the summed (arm, pendulum) disturbance torques at ``t_s``."""
+        arm = pendulum = 0.0
+        for pulse in self.disturbances:
+            a, p = pulse.torques(t_s)
+            arm += a
+            pendulum += p
+        return arm, pendulum
+
+
+@dataclass
+class SimResult:
+    """
+    Time series of one run; arrays have one row per recorded sample.
+
+    :param t: (N+1,) s. ``state``: (N+1, 4) [q0, q1, dq0, dq1]. ``u``: (N+1,) N*m, the arm
+        torque commanded at each sample. ``disturbance``: (N+1, 2) N*m [arm, pendulum].
+    :param signals: controller internal signal name -> (N+1,) array.
+    :param fell: True if |q1| exceeded the fall limit; the arrays then end at that sample.
+    """
+
+    scenario: Scenario
+    controller: str
+    reading: str
+    t: np.ndarray
+    state: np.ndarray
+    u: np.ndarray
+    disturbance: np.ndarray
+    signals: dict = field(default_factory=dict)
+    fell: bool = False
+    fall_time_s: float = None
+
+    @property
+    def q0(self):
+        """Arm angle, rad."""
+        return self.state[:, 0]
+
+    @property
+    def q1(self):
+        """Pendulum angle, rad (0 upright)."""
+        return self.state[:, 1]
+
+    @property
+    def e1(self):
+        """Pendulum error e1 = q1_d - q1 = -q1 (eq. 2), rad."""
+        return -self.state[:, 1]
+
+
+def simulate(plant, controller, scenario):
+    """
+    Run ``controller`` against ``plant`` (PlantParams) for ``scenario``; return a SimResult.
+
+    The controller is reset first, so a controller object can be reused across runs.
+    """
+    n = scenario.steps
+    dt = scenario.dt_s
+    substeps = scenario.substeps
+    limit = scenario.fall_limit_rad
+    names = controller.signal_names
+    t = np.arange(n + 1) * dt
+    state = np.empty((n + 1, 4))
+    u_log = np.empty(n + 1)
+    dist = np.empty((n + 1, 2))
+    sig = np.empty((n + 1, len(names)))
+    controller.reset()
+    x = tuple(float(v) for v in scenario.initial_state)
+    fell_at = None
+    disturbed = bool(scenario.disturbances)
+    d = (0.0, 0.0)
+    for k in range(n + 1):
+        t_k = k * dt
+        u = controller.step(t_k, *x)
+        if disturbed:
+            d = scenario.disturbance(t_k)
+        state[k] = x
+        u_log[k] = u
+        dist[k] = d
+        sig[k] = controller.signals
+        if abs(x[1]) > limit or not math.isfinite(x[1]):
+            fell_at = k
+            break
+        if k < n:
+            x = rk4_step(plant, x, u + d[0], d[1], dt, substeps)
+    end = n + 1 if fell_at is None else fell_at + 1
+    return SimResult(
+        scenario=scenario, controller=controller.name, reading=plant.reading,
+        t=t[:end], state=state[:end], u=u_log[:end], disturbance=dist[:end],
+        signals={name: sig[:end, i] for i, name in enumerate(names)},
+        fell=fell_at is not None, fall_time_s=None if fell_at is None else float(t[fell_at]))

@@ -1,0 +1,40 @@
+"""ament_python package set-up for furuta_ros (also installable with pip from PyPI wheels)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'furuta_ros'
+
+
+def _files(pattern):
+    return sorted(path for path in glob(pattern) if os.path.isfile(path))
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', _files('config/*.yaml')),
+        ('share/' + package_name + '/launch', _files('launch/*.py')),
+    ],
+    # Runtime dependencies are rosdep keys in package.xml on a ROS install and
+    # requirements.txt in a virtual environment; listing them here would make
+    # setuptools' console-script wrappers fail on distro-packaged modules.
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='furuta_ros maintainers',
+    maintainer_email='maintainers@users.noreply.furutaros.example',
+    description='Dual adaptive neural-network control of a Furuta pendulum, on ROS 2 Jazzy.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'furuta-ros = furuta_ros.cli:main',
+        ],
+    },
+)
