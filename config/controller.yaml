@@ -5,7 +5,7 @@ controller:
   ros__parameters:
     controller_type: dual_ann   # dual_ann | sign | shl | moreno | sicard | lqr
     rate_hz: 1000.0
-    max_torque_nm: 20.0         # symmetric output saturation; never reached in the paper's runs
+    max_torque_nm: 50.0         # output saturation; above every peak of the paper's runs (the paper has none)
     dual_ann:                   # eq. (34); also used by sign (48) and shl (no U_cor)
       hidden_neurons: 7
       lambda: 10.0

@@ -3,6 +3,11 @@
 import math
 
 
+def sign(value):
+    """Return -1, 0 or +1: the sign function of eqs. (41) and (48), sign(0) = 0."""
+    return 1.0 if value > 0.0 else (-1.0 if value < 0.0 else 0.0)
+
+
 class Controller:
     """
     A discrete-time controller fed with what a controller node sees, and nothing else.

@@ -23,7 +23,7 @@ filtered error in place of r:
 
 import math
 
-from .base import Controller
+from .base import Controller, sign
 from .neural import TwoLayerNN
 
 
@@ -54,7 +54,7 @@ class Moreno(Controller):
         y = -dq0 - self.delta1 * q0 - dq1 - self.delta2 * q1
         x = _regressor(q0, q1, dq0, dq1)
         nn = self.nn.output(x)
-        u = -(nn + self.kp * y + self.delta * ((y > 0.0) - (y < 0.0)))
+        u = -(nn + self.kp * y + self.delta * sign(y))
         self.nn.adapt(x, y, dt_s)
         self.signals = [y, nn, u, *self.nn.norms()]
         return u

@@ -23,7 +23,7 @@ Variants: ``corrective='tanh'`` is the paper's controller; ``'sign'`` replaces U
 from collections import deque
 import math
 
-from .base import Controller
+from .base import Controller, sign
 from .neural import CorrectiveNN, TwoLayerNN
 
 SIGN_CONVENTIONS = {'corrected': -1.0, 'printed': 1.0}
@@ -106,7 +106,7 @@ class DualANN(Controller):
         if self.corrective == 'tanh':
             u_cor = self.cor.output(e1, de1)
         elif self.corrective == 'sign':
-            u_cor = self.sign_gain * ((r > 0.0) - (r < 0.0))
+            u_cor = self.sign_gain * sign(r)
         else:
             u_cor = 0.0
         u = self.output_sign * (u_star + u_cor)

@@ -1,0 +1,31 @@
+# The two commands of the README: `make demo` (the main job) and `make test` (the tests).
+# Each creates the virtual environment and installs everything on first use.
+VENV ?= .venv
+PYTHON ?= python3
+OUT ?= out
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench lint clean
+
+$(STAMP): requirements.txt requirements-test.txt setup.py
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -r requirements-test.txt
+	$(PY) -m pip install --quiet --no-deps -e .
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/furuta-ros experiment paper --out $(OUT)/paper
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+bench: $(STAMP)
+	$(PY) bench/bench_sim.py
+
+lint: $(STAMP)
+	$(PY) -m flake8 furuta_ros test bench setup.py
+	$(PY) -m pydocstyle furuta_ros
+
+clean:
+	rm -rf $(VENV) $(OUT) build *.egg-info
