@@ -26,9 +26,9 @@ def build_parser():
                     '2020), simulation, experiments and analysis.')
     commands = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     experiment = commands.add_parser(
-        'experiment', help="run the paper's experiments offline and write a report",
-        description="Run the paper's experiments (Tables 2-4, section 4.5) with the offline "
-                    "simulator; write report.md, results.json and PNG figures.")
+        'experiment', help='run the experiments of the paper offline and write a report',
+        description='Run the experiments of the paper (Tables 2-4, section 4.5) with the '
+                    'offline simulator; write report.md, results.json and PNG figures.')
     experiment.add_argument('name', choices=['paper'], help='which experiment set')
     experiment.add_argument('--out', default='out/paper', help='output directory')
     experiment.add_argument('--readings', nargs='+', metavar='READING',

@@ -2,9 +2,8 @@
 
 import math
 
+from furuta_ros.core.plant import plant_reading_file, PlantParams, READINGS
 import pytest
-
-from furuta_ros.core.plant import PlantParams, plant_reading_file, READINGS
 
 Q1_30 = (0.0, math.radians(30.0), 0.0, 0.0)
 
@@ -17,5 +16,5 @@ def any_plant(request):
 
 @pytest.fixture
 def plant():
-    """The default reading."""
+    """Return the default reading."""
     return PlantParams.load()

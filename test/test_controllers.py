@@ -1,19 +1,18 @@
-"""Controllers: closed-loop behaviour, ERRATA 4, symmetry of zero weights, robustness of the maths."""
+"""Controllers: closed-loop behaviour, ERRATA 4, symmetry of zero weights, robust maths."""
 
 import math
 import time
-
-from hypothesis import given, settings
-from hypothesis import strategies as st
-import numpy as np
-import pytest
 
 from furuta_ros.core.controllers import CONTROLLER_TYPES, load_controller, make_controller
 from furuta_ros.core.controllers.lqr import solve_care
 from furuta_ros.core.controllers.neural import leak_factor, TwoLayerNN
 from furuta_ros.core.params import ParameterError
-from furuta_ros.core.plant import linearize_upright, PlantParams, plant_reading_file
+from furuta_ros.core.plant import linearize_upright, plant_reading_file, PlantParams
 from furuta_ros.core.simulate import Scenario, simulate
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
 
 DT = 1e-3
 

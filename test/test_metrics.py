@@ -2,12 +2,11 @@
 
 import math
 
-import numpy as np
-import pytest
-
 from furuta_ros.core.metrics import (
     arm_drift_rate, empty_metrics, integral_square, max_abs_in_window, METRIC_FIELDS,
     paper_metrics, peak_abs, rms, settling_time, total_variation)
+import numpy as np
+import pytest
 
 DT = 1e-3
 T = np.arange(10001) * DT  # 0 .. 10 s

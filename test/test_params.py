@@ -5,11 +5,10 @@ import os
 import subprocess
 import sys
 
-import pytest
-
 from furuta_ros.core.controllers import CONTROLLER_TYPES, PARAMETER_PREFIX, PARAMETER_SPECS
 from furuta_ros.core.params import config_dir, load_parameters, ParameterError
-from furuta_ros.core.plant import PlantParams, plant_reading_file, READINGS
+from furuta_ros.core.plant import plant_reading_file, PlantParams, READINGS
+import pytest
 
 
 def test_wildcard_and_node_sections_merge_with_later_files_winning(tmp_path):
@@ -67,6 +66,7 @@ def test_core_never_imports_rclpy():
     """The layering rule: the numerical core runs without ROS."""
     code = ('import sys, furuta_ros.core.plant, furuta_ros.core.controllers, '
             'furuta_ros.core.simulate, furuta_ros.core.metrics, furuta_ros.analysis.experiments;'
-            'print(sorted(m for m in sys.modules if m.split(".")[0] in ("rclpy", "rosidl_runtime_py")))')
+            'print(sorted(m for m in sys.modules '
+            'if m.split(".")[0] in ("rclpy", "rosidl_runtime_py")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == '[]'

@@ -2,16 +2,16 @@
 
 import math
 
+from furuta_ros.core.params import ParameterError
+from furuta_ros.core.plant import (
+    accelerations_sc, affine_form, coriolis_matrix, dynamics, energy, friction_torques,
+    FrictionParams, FurutaPlant, gravity_vector, linearize_upright, mass_matrix, PlantParams,
+    rk4_step)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
 import sympy as sp
-
-from furuta_ros.core.plant import (
-    accelerations_sc, affine_form, coriolis_matrix, dynamics, energy, FrictionParams,
-    FurutaPlant, gravity_vector, linearize_upright, mass_matrix, PlantParams, rk4_step)
-from furuta_ros.core.params import ParameterError
 
 from .conftest import Q1_30
 
@@ -185,7 +185,6 @@ def test_friction_work_balances_the_energy_loss():
     def deriv(z, u):
         x = z[:4]
         f = dynamics(0.0, x, (u, 0.0), p)
-        from furuta_ros.core.plant import friction_torques
         f0, f1 = friction_torques(p.friction, x[2], x[3])
         return np.array([*f, u * x[2] + f0 * x[2] + f1 * x[3]])
 
@@ -235,9 +234,9 @@ def test_plant_object_steps_and_resets():
 
 @pytest.mark.parametrize('field', ['arm_length_m', 'pendulum_mass_kg', 'pendulum_com_m'])
 def test_invalid_plant_parameters_are_rejected(field):
-    values = {'plant.' + k: v for k, v in dict(
-        arm_mass_kg=1.0, arm_length_m=0.5, arm_inertia_kgm2=0.1, pendulum_mass_kg=0.2,
-        pendulum_com_m=0.1, pendulum_inertia_kgm2=0.0).items()}
+    values = {'plant.arm_mass_kg': 1.0, 'plant.arm_length_m': 0.5,
+              'plant.arm_inertia_kgm2': 0.1, 'plant.pendulum_mass_kg': 0.2,
+              'plant.pendulum_com_m': 0.1, 'plant.pendulum_inertia_kgm2': 0.0}
     PlantParams.from_parameters(values)
     for bad in (0.0, -1.0, float('nan'), 'x'):
         with pytest.raises(ParameterError, match=field):

@@ -2,12 +2,11 @@
 
 import math
 
-import numpy as np
-import pytest
-
 from furuta_ros.core.controllers.base import Controller
 from furuta_ros.core.plant import rk4_step
 from furuta_ros.core.simulate import Pulse, Scenario, simulate
+import numpy as np
+import pytest
 
 
 class Recorder(Controller):
@@ -54,6 +53,7 @@ def test_pulse_is_applied_for_its_duration_on_its_joint(plant):
 
 def test_a_fall_stops_the_run_and_is_reported(plant):
     class Push(Recorder):
+
         def _compute(self, *args):
             super()._compute(*args)
             return -3.0

@@ -1,4 +1,5 @@
-"""The paper's experiments (Tables 2-4, section 4.5) run offline, compared with the paper.
+"""
+The paper's experiments (Tables 2-4, section 4.5) run offline, compared with the paper.
 
 ``run_paper(out_dir)`` runs every experiment for every reading of Table 1 and writes
 ``report.md``, ``results.json`` and the figures. Nothing here is tuned to the paper's numbers:
@@ -16,7 +17,7 @@ import numpy as np
 
 from ..core.controllers import load_controller
 from ..core.metrics import empty_metrics, paper_metrics
-from ..core.plant import linearize_upright, PlantParams, plant_reading_file, READINGS
+from ..core.plant import linearize_upright, plant_reading_file, PlantParams, READINGS
 from ..core.simulate import Pulse, Scenario, simulate
 
 DEFAULT_READING = READINGS[0]

@@ -94,8 +94,8 @@ def paper_figures(kept, out_dir):
     out.append(_comparison(variants, path(out_dir, 'fig09_oscillation_input.png'),
                            'Fig. 9: oscillation compensation, control input', _u, 'u (N m)',
                            2.0))
-    neurons = [(f'H = {h}, {init} init', result_for(kept, table='neurons', hidden_neurons=h,
-                                                     init=init))
+    neurons = [(f'H = {h}, {init} init',
+                result_for(kept, table='neurons', hidden_neurons=h, init=init))
                for init in ('zero', 'random') for h in (3, 7, 11)]
     out.append(_comparison(neurons, path(out_dir, 'fig10_neurons_angle.png'),
                            'Fig. 10: hidden neurons, pendulum angle', _q1_deg, 'q1 (deg)', 1.0))
@@ -114,7 +114,7 @@ def paper_figures(kept, out_dir):
 
 
 def _internals(result, path):
-    """The dual ANN's internal signals: what a person tuning it looks at."""
+    """Plot the dual ANN's internal signals: what a person tuning it looks at."""
     if result is None:
         return None
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)

@@ -1,4 +1,5 @@
-"""The Markdown report of ``experiment paper``: our numbers beside the paper's, and why they differ.
+"""
+The Markdown report of ``experiment paper``: our numbers beside the paper's, and why.
 
 Every number in the report is computed in the run that writes it (the evidence functions below
 run extra simulations where an explanation needs one); none is copied from a previous run.
@@ -10,13 +11,12 @@ import os
 
 import numpy as np
 
+from .experiments import (
+    decay_rate, DISTURBANCE, DISTURBED, EXTRA_CONTROLLERS, fmt, INITS, linear_eigenvalues,
+    load_plant, NEURON_COUNTS, NOMINAL, PAPER, PAPER_CONTROLLERS, RANDOM_SEED, select)
 from ..core.controllers import load_controller
 from ..core.plant import PlantParams
 from ..core.simulate import simulate
-from .experiments import (
-    decay_rate, DEFAULT_READING, DISTURBANCE, DISTURBED, EXTRA_CONTROLLERS, fmt, INITS,
-    linear_eigenvalues, load_plant, NEURON_COUNTS, NOMINAL, PAPER, PAPER_CONTROLLERS,
-    RANDOM_SEED, result_for, select)
 
 TABLE2_METRICS = (('max_e1_5_10_deg', 'Max abs(e1) (deg), 5 < t < 10'),
                   ('max_e1_2_10_deg', 'Max abs(e1) (deg), 2 < t < 10'),
@@ -105,8 +105,8 @@ def _other_readings(rows, readings):
 
 
 def _eigen_table(readings):
-    lines = ['| reading | ' + ' | '.join(NAMES[n] for n in ('dual_ann', 'moreno', 'sicard',
-                                                               'lqr')) + ' |',
+    names = ('dual_ann', 'moreno', 'sicard', 'lqr')
+    lines = ['| reading | ' + ' | '.join(NAMES[n] for n in names) + ' |',
              '|---|---|---|---|---|']
     for reading in readings:
         plant = load_plant(reading)
@@ -152,7 +152,7 @@ def _pulse_conclusion(rows, reading):
               if select(rows, table='table3', reading=reading, controller=n)
               and select(rows, table='table3', reading=reading, controller=n)[0]['fell']]
     if not fallen:
-        return 'Every controller of Table 3 survives the paper\'s pulse.'
+        return "Every controller of Table 3 survives the paper's pulse."
     return (f'{" and ".join(fallen)} cannot catch the paper\'s pulse on this plant, so Table 3 '
             'reports them as fallen where the paper gives RMS values: the pulse is larger than '
             'what their feedback gains can absorb.')
@@ -199,7 +199,7 @@ def _evidence(rows, kept, readings):
         '**Which reading of Table 1.** The paper gives no I0 or J1 and does not say what l1 '
         'is (README, "Readings of Table 1"). The controllers that fall from 30 deg with their '
         f'published gains, by reading: {fall_text}. The largest real part of the closed-loop '
-        'eigenvalues of the upright linearisation under each controller\'s linear part (its '
+        "eigenvalues of the upright linearisation under each controller's linear part (its "
         'networks at their zero initial weights):\n\n' + _eigen_table(readings) + '\n\n'
         + _reading_conclusion(falls, readings))
 
@@ -213,7 +213,7 @@ def _evidence(rows, kept, readings):
         if not result.fell:
             rates.append(f'{r} {decay_rate(result.t, result.q1):.2f}/s')
     paragraphs.append(
-        '**The dual ANN converges more slowly than printed.** The paper\'s two maxima of '
+        "**The dual ANN converges more slowly than printed.** The paper's two maxima of "
         f'Table 2 (0.0013 deg after 2 s, 7.5e-9 deg after 5 s) imply that |e1| decays at '
         f'{paper_rate:.2f}/s between 2 and 5 s. Our runs decay at (log-linear fit of the '
         f'running maximum of |q1| on 2-10 s): {", ".join(rates)}. The maxima after 2 and 5 s '
@@ -231,7 +231,7 @@ def _evidence(rows, kept, readings):
     survive_text = ', '.join(
         f'{NAMES[n]} {"none" if v is None else f"{v:.3f} N m"}' for n, v in survive.items())
     paragraphs.append(
-        '**The 0.5 N m pulse.** On the default reading the pendulum joint\'s inertia is small '
+        "**The 0.5 N m pulse.** On the default reading the pendulum joint's inertia is small "
         f'(M22 = {d:.5f} kg m^2): 0.5 N m for 0.1 s, with the arm free, would give the '
         f'pendulum {kick:.2f} rad/s by itself. The largest pulse of 0.1 s (started at '
         f'{DISTURBANCE.start_s:g} s) after which each controller still balances, by '
@@ -282,8 +282,8 @@ def _evidence(rows, kept, readings):
             'frictionless (paper: 2.6178 vs 1.9126), and the settling time '
             f'{fmt(wet[0]["settling_time_s"])} s against {fmt(dry[0]["settling_time_s"])} s. '
             'Viscous friction damps the residual motion, so our max |e1| after 5 s is smaller '
-            'with friction; the paper\'s larger ADAMS value (0.037 deg) suggests stiction '
-            'holding the pendulum off upright, which the paper\'s unstated units make '
+            "with friction; the paper's larger ADAMS value (0.037 deg) suggests stiction "
+            "holding the pendulum off upright, which the paper's unstated units make "
             'impossible to reproduce exactly.')
 
     # 7. Arm angle.
@@ -318,9 +318,9 @@ def write_report(rows, kept, readings, figure_files, path):
 Generated by `furuta-ros experiment paper`. Plant: eq. (1) built from M, C, G (ERRATA 1), RK4 at
 1 kHz with zero-order hold; controller at 1 kHz; from q1 = 30 deg at rest, 10 s. Reading of
 Table 1 in the comparison tables: **{reading}** (I0 = {plant.arm_inertia_kgm2:.6g} kg m^2,
-l1 = {plant.pendulum_com_m:g} m, J1 = {plant.pendulum_inertia_kgm2:.6g} kg m^2). Sign of (34): corrected
-(ERRATA 4). Disturbance: {DISTURBANCE.torque_nm:g} N m on the pendulum joint for
-{DISTURBANCE.duration_s:g} s from t = {DISTURBANCE.start_s:g} s. A run whose |q1| exceeds
+l1 = {plant.pendulum_com_m:g} m, J1 = {plant.pendulum_inertia_kgm2:.6g} kg m^2).
+Sign of (34): corrected (ERRATA 4). Disturbance: {DISTURBANCE.torque_nm:g} N m on the pendulum
+joint for {DISTURBANCE.duration_s:g} s from t = {DISTURBANCE.start_s:g} s. A run whose |q1| exceeds
 90 deg is reported as fallen, with the time, not as numbers. "paper" columns are the paper's
 Tables 2-4; "ours" are this run's. Nothing was tuned to approach the paper's numbers.
 

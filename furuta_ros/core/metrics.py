@@ -1,4 +1,5 @@
-"""Performance metrics of section 4.3, and a few a control engineer asks for next.
+"""
+Performance metrics of section 4.3, and a few a control engineer asks for next.
 
 All functions take sampled signals (numpy arrays, uniform or not in time) and are the single
 implementation the offline experiments and the bag analysis share.

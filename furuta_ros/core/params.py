@@ -1,9 +1,10 @@
-"""ROS 2 parameter files as the single source of plant parameters and gains.
+"""
+ROS 2 parameter files: the single source of plant parameters and gains.
 
 The files in ``config/`` are ordinary ROS 2 parameter files (``node: ros__parameters: ...``) so a
 node started with ``--params-file`` reads exactly what the offline simulator reads here. Nested
 mappings are flattened to the dotted names rclpy uses (``plant.arm_mass_kg``). ``/**`` applies to
-every node; later files override earlier ones, as ``ros2 run --params-file a --params-file b`` does.
+every node; later files override earlier ones, as two ``--params-file`` arguments of a node do.
 """
 
 import math

@@ -1,4 +1,5 @@
-"""Furuta pendulum dynamics, eq. (1) of the paper, and a fixed-step RK4 integrator.
+"""
+Furuta pendulum dynamics, eq. (1) of the paper, and a fixed-step RK4 integrator.
 
 Conventions (the one place they are written down; DESIGN.md "Conventions"):
 
@@ -244,7 +245,7 @@ def dynamics(t, x, u, params):
 
 
 def energy(p, x):
-    """Return total mechanical energy ``T + V`` in J, with V = m1 g l1 cos q1 (0 at q1 = 90 deg)."""
+    """Return the mechanical energy ``T + V`` in J; V = m1 g l1 cos q1 (0 at q1 = 90 deg)."""
     a, b, c, d, e = p.k
     _, q1, dq0, dq1 = x
     s, co = math.sin(q1), math.cos(q1)

@@ -1,4 +1,5 @@
-"""The offline closed-loop simulator: the graph's maths without the graph.
+"""
+The offline closed-loop simulator: the graph's maths without the graph.
 
 Timing (the same as the plant simulator node in lockstep mode): at step k, t_k = k / rate, the
 controller receives the state x_k and returns u_k; u_k and the disturbance d(t_k) are held over
@@ -63,7 +64,7 @@ class Scenario:
 
     @property
     def dt_s(self):
-        """The control period."""
+        """Return the control period."""
         return 1.0 / self.control_rate_hz
 
     @property

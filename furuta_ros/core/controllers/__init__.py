@@ -1,4 +1,5 @@
-"""Controllers, and their construction from ROS 2 parameters.
+"""
+Controllers, and their construction from ROS 2 parameters.
 
 ``PARAMETER_SPECS`` is the one table of every controller parameter: name (under the controller
 type's prefix, e.g. ``dual_ann.lambda``), type, range, default and meaning. The controller node
@@ -8,12 +9,12 @@ declares its parameters from it and the offline simulator validates parameter fi
 from dataclasses import dataclass
 import math
 
-from ..params import load_parameters, ParameterError, require_choice, require_float
-from ..params import require_int, section
 from .base import Controller
 from .baselines import Moreno, Sicard
 from .dual_ann import DualANN
 from .lqr import LQR
+from ..params import load_parameters, ParameterError, require_choice, require_float
+from ..params import require_int, section
 
 CONTROLLER_TYPES = ('dual_ann', 'sign', 'shl', 'moreno', 'sicard', 'lqr')
 DEFAULT_CONTROLLER_FILE = 'controller.yaml'

@@ -4,7 +4,7 @@ import math
 
 
 def sign(value):
-    """Return -1, 0 or +1: the sign function of eqs. (41) and (48), sign(0) = 0."""
+    """Return -1, 0 or +1 as the sign function of eqs. (41) and (48) does; 0 at 0."""
     return 1.0 if value > 0.0 else (-1.0 if value < 0.0 else 0.0)
 
 

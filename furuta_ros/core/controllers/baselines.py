@@ -1,4 +1,5 @@
-"""The comparison controllers of section 4.1, reconstructed where the paper only sketches them.
+"""
+The comparison controllers of section 4.1, reconstructed where the paper only sketches them.
 
 Both baselines come from papers that number the joints 1 = arm, 2 = pendulum; (42) and (44) keep
 those indices (the paper's own errors are e0, e1). Read so, their published gains give a

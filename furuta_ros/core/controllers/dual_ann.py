@@ -1,4 +1,5 @@
-"""The dual adaptive neural-network controller of the paper, eq. (34), and its ablations.
+"""
+The dual adaptive neural-network controller of the paper, eq. (34), and its ablations.
 
 Errors (eq. 2, 45) with the set-points of the paper (q1_d = 0 upright, arm rate zero):
 ``e1 = -q1``, ``de1 = -dq1``, ``de0 = -dq0``, ``dde0 = -ddq0_hat``. Filtered error (10):

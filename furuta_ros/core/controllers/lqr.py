@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 
-from ..plant import linearize_upright
 from .base import Controller
+from ..plant import linearize_upright
 
 
 def solve_care(a, b, q, r):

@@ -1,4 +1,5 @@
-"""The two networks of the paper: the SHL approximator (16)-(17), (25) and the corrective (29), (32).
+"""
+The two networks of the paper: the SHL approximator (16)-(17), (25); the corrective (29), (32).
 
 Symbols follow the paper. ``x`` (n,) is the regressor, ``V`` (n, H) the input weights V-hat,
 ``W`` (H,) the output weights W-hat, ``sigma`` the logistic function (46) with derivative (47),
@@ -116,7 +117,7 @@ class TwoLayerNN:
         self._w = [keep_w * wj + gain_w * r * sj for wj, sj in zip(w, sigma)]
 
     def norms(self):
-        """Return the Frobenius norms (|W|, |V|)."""
+        """Return the Frobenius norms of W and V."""
         hypot = math.hypot
         return hypot(*self._w), hypot(*[hypot(*column) for column in self._v])
 

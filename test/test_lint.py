@@ -1,0 +1,24 @@
+"""The ament linters of a ROS 2 Jazzy package (what `colcon test` runs): flake8 and pep257."""
+
+import os
+
+from ament_flake8.main import main_with_errors
+from ament_pep257.main import main as pep257_main
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PATHS = [os.path.join(ROOT, p) for p in ('furuta_ros', 'test', 'bench', 'setup.py')]
+
+
+@pytest.mark.flake8
+@pytest.mark.linter
+def test_flake8():
+    rc, errors = main_with_errors(argv=PATHS)
+    assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)
+
+
+@pytest.mark.linter
+@pytest.mark.pep257
+def test_pep257():
+    rc = pep257_main(argv=PATHS[:1] + PATHS[2:])
+    assert rc == 0, 'Found code style errors / warnings'
