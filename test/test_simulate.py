@@ -62,3 +62,9 @@ def test_a_fall_stops_the_run_and_is_reported(plant):
     assert result.fell
     assert abs(result.q1[-1]) > math.pi / 2 and np.all(np.abs(result.q1[:-1]) <= math.pi / 2)
     assert result.fall_time_s == pytest.approx(result.t[-1])
+
+
+def test_a_scenario_names_its_parameter_files(plant):
+    assert Scenario().plant() == plant
+    wet = Scenario(plant_files=('plant_point_mass.yaml', 'friction_adams.yaml')).plant()
+    assert wet.reading == 'point_mass' and wet.friction is not None

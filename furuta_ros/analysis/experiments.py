@@ -8,7 +8,6 @@ the runs use the parameter files in ``config/`` and the scenario choices documen
 
 from dataclasses import dataclass, replace
 import json
-import math
 import os
 import sys
 import time
@@ -20,7 +19,6 @@ from ..core.metrics import empty_metrics, paper_metrics
 from ..core.plant import linearize_upright, plant_reading_file, PlantParams, READINGS
 from ..core.simulate import Pulse, Scenario, simulate
 
-DEFAULT_READING = READINGS[0]
 FRICTION_FILE = 'friction_adams.yaml'
 PAPER_CONTROLLERS = ('sicard', 'moreno', 'dual_ann')
 EXTRA_CONTROLLERS = ('sign', 'shl', 'lqr')
@@ -89,22 +87,27 @@ def paper_matrix(readings=READINGS):
     return specs
 
 
+def plant_files(reading, friction=False):
+    """Return the parameter files of a reading, with the ADAMS friction if asked."""
+    return (plant_reading_file(reading),) + ((FRICTION_FILE,) if friction else ())
+
+
 def load_plant(reading, friction=False):
     """Return the PlantParams of a reading, with the ADAMS friction if asked."""
-    files = [plant_reading_file(reading)] + ([FRICTION_FILE] if friction else [])
-    return PlantParams.load(*files)
+    return PlantParams.load(*plant_files(reading, friction))
 
 
 def execute(spec):
     """Run one RunSpec; return (row, SimResult)."""
-    plant = load_plant(spec.reading, spec.friction)
+    scenario = replace(spec.scenario, plant_files=plant_files(spec.reading, spec.friction))
+    plant = scenario.plant()
     overrides = {}
     if spec.hidden_neurons:
         overrides['hidden_neurons'] = spec.hidden_neurons
     if spec.init != 'zero':
         overrides.update(init=spec.init, init_seed=RANDOM_SEED)
     controller = load_controller(spec.controller, spec.scenario.dt_s, plant, **overrides)
-    result = simulate(plant, controller, spec.scenario)
+    result = simulate(plant, controller, scenario)
     metrics = empty_metrics() if result.fell else paper_metrics(
         result.t, result.q0, result.q1, result.u)
     hidden = getattr(getattr(controller, 'shl', None), 'n_hidden', None)
@@ -200,11 +203,6 @@ def result_for(kept, **match):
     return None
 
 
-def with_duration(scenario, duration_s):
-    """Return ``scenario`` with another duration (for short smoke runs)."""
-    return replace(scenario, duration_s=duration_s)
-
-
 def fmt(value, digits=4):
     """Format a metric for a Markdown table ('fell' for None)."""
     if value is None:
@@ -212,8 +210,3 @@ def fmt(value, digits=4):
     if value != 0.0 and (abs(value) < 1e-3 or abs(value) >= 1e4):
         return f'{value:.{digits - 1}e}'
     return f'{value:.{digits}g}'
-
-
-def deg(value):
-    """Radians to degrees, None-safe."""
-    return None if value is None else math.degrees(value)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .plant import rk4_step
+from .plant import DEFAULT_PLANT_FILE, PlantParams, rk4_step
 
 JOINTS = ('arm_joint', 'pendulum_joint')
 
@@ -52,6 +52,8 @@ class Scenario:
     :param initial_state: (q0, q1, dq0, dq1) in rad, rad/s; the paper's is q1 = 30 deg.
     :param disturbances: Pulse objects, summed.
     :param fall_limit_rad: |q1| beyond which the run stops and counts as fallen.
+    :param plant_files: the plant's parameter files (names in ``config/`` or paths), applied in
+        order: a reading of Table 1, optionally followed by ``friction_adams.yaml``.
     """
 
     name: str = 'nominal'
@@ -61,6 +63,11 @@ class Scenario:
     initial_state: tuple = (0.0, math.radians(30.0), 0.0, 0.0)
     disturbances: tuple = ()
     fall_limit_rad: float = math.pi / 2.0
+    plant_files: tuple = (DEFAULT_PLANT_FILE,)
+
+    def plant(self):
+        """Return the PlantParams loaded from ``plant_files``."""
+        return PlantParams.load(*self.plant_files)
 
     @property
     def dt_s(self):
@@ -124,7 +131,9 @@ def simulate(plant, controller, scenario):
     """
     Run ``controller`` against ``plant`` (PlantParams) for ``scenario``; return a SimResult.
 
-    The controller is reset first, so a controller object can be reused across runs.
+    The controller is reset first, so a controller object can be reused across runs. Pass
+    ``scenario.plant()`` as ``plant`` to use the scenario's parameter files; a plant built in
+    code (a parameter study) can be passed instead.
     """
     n = scenario.steps
     dt = scenario.dt_s

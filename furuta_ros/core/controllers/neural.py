@@ -31,11 +31,6 @@ def leak_factor(a):
     return -math.expm1(-a) / a
 
 
-def logistic(z):
-    """Return the logistic sigma(z) = 1 / (1 + exp(-z)) of eq. (46), elementwise."""
-    return 1.0 / (1.0 + np.exp(-np.clip(z, -_LOGIT_CLIP, _LOGIT_CLIP)))
-
-
 def initial_weights(n_inputs, n_hidden, init='zero', seed=0, scale=0.1):
     """
     Return (V, W) initial weights.
