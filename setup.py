@@ -35,6 +35,9 @@ setup(
     entry_points={
         'console_scripts': [
             'furuta-ros = furuta_ros.cli:main',
+            'plant_simulator = furuta_ros.nodes.plant_simulator:main',
+            'controller = furuta_ros.nodes.controller:main',
+            'disturbance_injector = furuta_ros.nodes.disturbance_injector:main',
         ],
     },
 )

@@ -213,3 +213,23 @@ def test_invalid_controller_parameters_are_rejected(plant):
         make_controller('moreno', {'moreno.init': 'gaussian'}, DT)
     with pytest.raises(ParameterError, match='plant'):
         make_controller('lqr', {}, DT)
+
+
+@pytest.mark.parametrize('controller_type', CONTROLLER_TYPES)
+def test_every_runtime_parameter_is_tunable_and_only_those(controller_type, plant):
+    from furuta_ros.core.controllers import PARAMETER_SPECS
+    controller = load_controller(controller_type, DT, plant)
+    for spec in PARAMETER_SPECS[controller_type]:
+        if spec.runtime:
+            controller.set_gain(spec.kwarg, 0.5)
+        else:
+            with pytest.raises(KeyError):
+                controller.set_gain(spec.kwarg, 0.5)
+
+
+def test_a_tuned_gain_changes_the_output(plant):
+    controller = load_controller('dual_ann', DT, plant)
+    before = controller.step(0.0, 0.0, 0.2, 0.0, 0.0)
+    controller.reset()
+    controller.set_gain('kv', 2.0)
+    assert controller.step(0.0, 0.0, 0.2, 0.0, 0.0) == pytest.approx(2.0 * before)

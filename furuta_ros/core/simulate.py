@@ -12,9 +12,11 @@ import math
 
 import numpy as np
 
+from . import disturbance
+from .contract import JOINT_NAMES
 from .plant import DEFAULT_PLANT_FILE, PlantParams, rk4_step
 
-JOINTS = ('arm_joint', 'pendulum_joint')
+JOINTS = JOINT_NAMES
 
 
 @dataclass(frozen=True)
@@ -37,11 +39,14 @@ class Pulse:
         if self.duration_s < 0.0:
             raise ValueError('pulse duration must be >= 0')
 
+    def events(self):
+        """Return the pulse as disturbance schedule events (the graph's representation)."""
+        return disturbance.pulse(self.start_s, self.duration_s, self.torque_nm,
+                                 JOINTS.index(self.joint))
+
     def torques(self, t_s):
         """Return the (arm, pendulum) torques at ``t_s``."""
-        on = self.start_s <= t_s < self.start_s + self.duration_s
-        torque = self.torque_nm if on else 0.0
-        return (torque, 0.0) if self.joint == 'arm_joint' else (0.0, torque)
+        return disturbance.Schedule(self.events()).torques(disturbance.to_ns(t_s))
 
 
 @dataclass(frozen=True)
@@ -79,14 +84,14 @@ class Scenario:
         """N, the number of control periods in the run."""
         return int(round(self.duration_s * self.control_rate_hz))
 
-    def disturbance(self, t_s):
-        """Return the summed (arm, pendulum) disturbance torques at ``t_s``."""
-        arm = pendulum = 0.0
-        for pulse in self.disturbances:
-            a, p = pulse.torques(t_s)
-            arm += a
-            pendulum += p
-        return arm, pendulum
+    def schedule(self):
+        """
+        Return the disturbances as one Schedule (overlapping pulses on a joint are not summed).
+
+        Times are compared in integer nanoseconds, as the plant node compares ROS stamps, so a
+        pulse starts and ends in the same control period offline and through the graph.
+        """
+        return disturbance.Schedule(e for pulse in self.disturbances for e in pulse.events())
 
 
 @dataclass
@@ -148,13 +153,14 @@ def simulate(plant, controller, scenario):
     controller.reset()
     x = tuple(float(v) for v in scenario.initial_state)
     fell_at = None
-    disturbed = bool(scenario.disturbances)
+    schedule = scenario.schedule() if scenario.disturbances else None
+    period_ns = disturbance.to_ns(dt)
     d = (0.0, 0.0)
     for k in range(n + 1):
         t_k = k * dt
         u = controller.step(t_k, *x)
-        if disturbed:
-            d = scenario.disturbance(t_k)
+        if schedule is not None:
+            d = schedule.torques(k * period_ns)
         state[k] = x
         u_log[k] = u
         dist[k] = d

@@ -85,12 +85,13 @@ _SICARD = (
     _f('psi1', 20.0, 'psi_1 of (44) (arm), 1/s'),
     _f('psi2', 30.0, 'psi_2 of (44) (pendulum), 1/s'),
     _f('kd', 1.757, 'kD of (43)'),
-    _f('learning_rate', 1.0, 'back-propagation learning rate (not in the paper)'),
+    _f('learning_rate', 1.0, 'back-propagation learning rate (not in the paper)',
+       runtime=False),
 ) + _INIT
 
 _LQR = (
     Spec('q_diag', 'q_diag', 'floats', 0.0, math.inf, (4.0, 400.0, 1.0, 0.25),
-         'diagonal of Q for [q0, q1, dq0, dq1]'),
+         'diagonal of Q for [q0, q1, dq0, dq1]', runtime=False),
     _f('r_weight', 0.25, 'R, weight of u^2', runtime=False),
 )
 

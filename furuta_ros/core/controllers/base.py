@@ -27,6 +27,8 @@ class Controller:
 
     name = 'controller'
     signal_names = ()
+    # Constructor keyword -> attribute path of a gain that may change while running.
+    tunable = {}
 
     def __init__(self, dt_s, max_torque_nm=math.inf):
         if not dt_s > 0.0:
@@ -61,6 +63,16 @@ class Controller:
         if torque < -limit:
             return -limit
         return torque
+
+    def set_gain(self, kwarg, value):
+        """Change a gain while running (``ros2 param set``); sizes and laws stay fixed."""
+        if kwarg not in self.tunable:
+            raise KeyError(f'{self.name}: {kwarg!r} cannot change while running')
+        *owners, attribute = self.tunable[kwarg].split('.')
+        target = self
+        for owner in owners:
+            target = getattr(target, owner)
+        setattr(target, attribute, float(value))
 
     def signal_dict(self):
         """Return the latest internal signals as a dict."""

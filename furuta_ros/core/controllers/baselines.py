@@ -36,6 +36,8 @@ class Moreno(Controller):
     """Eqs. (41)-(42), paper's constants as defaults (see module docstring)."""
 
     name = 'moreno'
+    tunable = {'kp': 'kp', 'delta': 'delta', 'delta1': 'delta1', 'delta2': 'delta2',
+               'alpha': 'nn.k', 'n_gain': 'nn.f_w', 'r_gain': 'nn.f_v'}
     signal_names = ('y', 'nn', 'u', 'w_norm', 'v_norm')
 
     def __init__(self, dt_s, hidden_neurons=10, kp=1.05, delta=0.035, delta1=3.0, delta2=8.0,
@@ -65,6 +67,7 @@ class Sicard(Controller):
     """Eqs. (43)-(44), paper's constants as defaults (see module docstring)."""
 
     name = 'sicard'
+    tunable = {'lam': 'lam', 'psi1': 'psi1', 'psi2': 'psi2', 'kd': 'kd'}
     signal_names = ('s', 'nn', 'u', 'w_norm', 'v_norm')
 
     def __init__(self, dt_s, hidden_neurons=6, lam=0.5, psi1=20.0, psi2=30.0, kd=1.757,

@@ -50,6 +50,9 @@ class DualANN(Controller):
     """
 
     name = 'dual_ann'
+    tunable = {'lam': 'lam', 'kv': 'kv', 'delta': 'delta', 'sign_gain': 'sign_gain',
+               'f_w': 'shl.f_w', 'f_v': 'shl.f_v', 'k': 'shl.k', 'f_b': 'cor.f_b',
+               'f_alpha': 'cor.f_alpha', 'k_alpha': 'cor.k_alpha', 'p': 'cor.p', 'eps': 'cor.eps'}
     signal_names = ('e1', 'de1', 'e1_delay', 'de0', 'dde0', 'r', 'r_e', 'nn', 'u_star',
                     'u_cor', 'u', 'w_norm', 'v_norm', 'b', 'alpha1', 'alpha2')
 

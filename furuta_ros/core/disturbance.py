@@ -1,0 +1,131 @@
+"""
+Disturbance scenarios as schedules of events, shared by the injector node and the plant.
+
+A schedule is a list of events ``(time_ns, joint, torque_nm)``: from ``time_ns`` on, the
+torque on ``joint`` (0 arm, 1 pendulum) is ``torque_nm``, held until the joint's next event
+(zero-order hold). Times are integer nanoseconds, the resolution of a ROS stamp, so the plant,
+the injector and the offline simulator agree on which control period an event starts in.
+"""
+
+import bisect
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .contract import JOINT_NAMES
+from .params import ParameterError, require_choice, require_float, require_int
+
+KINDS = ('none', 'pulse', 'step', 'periodic', 'noise')
+
+
+def to_ns(t_s):
+    """Return seconds as integer nanoseconds (nearest)."""
+    return int(round(t_s * 1e9))
+
+
+@dataclass(frozen=True, order=True)
+class Event:
+    """From ``time_ns`` on, ``joint`` carries ``torque_nm``."""
+
+    time_ns: int
+    joint: int
+    torque_nm: float
+
+
+def pulse(start_s, duration_s, torque_nm, joint=1):
+    """Return the events of a rectangular pulse (the paper's: 0.5 N*m for 0.1 s, joint 1)."""
+    return [Event(to_ns(start_s), joint, torque_nm),
+            Event(to_ns(start_s + duration_s), joint, 0.0)]
+
+
+def step(start_s, torque_nm, joint=1):
+    """Return the event of a step that stays on."""
+    return [Event(to_ns(start_s), joint, torque_nm)]
+
+
+def periodic(start_s, period_s, duration_s, torque_nm, end_s, joint=1):
+    """Return a train of pulses of ``duration_s`` every ``period_s`` until ``end_s``."""
+    if period_s <= duration_s:
+        raise ParameterError('periodic disturbance: period_s must exceed duration_s')
+    events, t = [], start_s
+    while t < end_s:
+        events += pulse(t, duration_s, torque_nm, joint)
+        t += period_s
+    return events
+
+
+def noise(start_s, end_s, hold_s, std_nm, seed, joint=1):
+    """Return seeded Gaussian torque noise, each sample held for ``hold_s``."""
+    count = max(int(math.ceil((end_s - start_s) / hold_s)), 0)
+    values = np.random.default_rng(seed).normal(0.0, std_nm, size=count)
+    events = [Event(to_ns(start_s + i * hold_s), joint, float(v)) for i, v in enumerate(values)]
+    return events + [Event(to_ns(start_s + count * hold_s), joint, 0.0)] if count else []
+
+
+def events_from_parameters(values, horizon_s):
+    """
+    Build a schedule from the injector's parameters.
+
+    ``kind`` (none, pulse, step, periodic, noise), ``joint`` (arm_joint or pendulum_joint),
+    ``start_s``, ``torque_nm``, ``duration_s`` (pulse, periodic), ``period_s`` (periodic),
+    ``std_nm``, ``hold_s``, ``seed`` (noise); ``horizon_s`` ends the periodic and noise ones.
+    """
+    kind = require_choice(values, 'kind', KINDS, 'pulse')
+    if kind == 'none':
+        return []
+    joint = JOINT_NAMES.index(require_choice(values, 'joint', JOINT_NAMES, 'pendulum_joint'))
+    start = require_float(values, 'start_s', 0.0, default=5.0)
+    if kind == 'noise':
+        return noise(start, horizon_s, require_float(values, 'hold_s', 1e-6, default=0.01),
+                     require_float(values, 'std_nm', 0.0, default=0.05),
+                     require_int(values, 'seed', 0, 2 ** 31 - 1, 0), joint)
+    torque = require_float(values, 'torque_nm', default=0.5)
+    if kind == 'step':
+        return step(start, torque, joint)
+    duration = require_float(values, 'duration_s', 0.0, default=0.1)
+    if kind == 'pulse':
+        return pulse(start, duration, torque, joint)
+    return periodic(start, require_float(values, 'period_s', 1e-6, default=1.0), duration,
+                    torque, horizon_s, joint)
+
+
+class Schedule:
+    """
+    The plant's side: events received so far, and the torques in force at a time.
+
+    Events may arrive out of order and more than once (a re-sent schedule): they are kept
+    sorted, duplicates ignored.
+    """
+
+    def __init__(self, events=()):
+        self._times = ([], [])
+        self._torques = ([], [])
+        for event in events:
+            self.add(event)
+
+    def add(self, event):
+        """Insert an event; return False if it was already known."""
+        times, torques = self._times[event.joint], self._torques[event.joint]
+        index = bisect.bisect_left(times, event.time_ns)
+        if index < len(times) and times[index] == event.time_ns:
+            if torques[index] == event.torque_nm:
+                return False
+            torques[index] = event.torque_nm
+            return True
+        times.insert(index, event.time_ns)
+        torques.insert(index, event.torque_nm)
+        return True
+
+    def torques(self, time_ns):
+        """Return the (arm, pendulum) torques in force at ``time_ns``."""
+        out = [0.0, 0.0]
+        for joint in (0, 1):
+            index = bisect.bisect_right(self._times[joint], time_ns) - 1
+            if index >= 0:
+                out[joint] = self._torques[joint][index]
+        return tuple(out)
+
+    def __len__(self):
+        """Return the number of events held."""
+        return len(self._times[0]) + len(self._times[1])

@@ -1,0 +1,156 @@
+"""
+controller: any core controller, answering each /joint_states with a command.
+
+``controller_type`` selects dual_ann, sign, shl, moreno, sicard or lqr; every parameter of
+``furuta_ros.core.controllers.PARAMETER_SPECS`` is declared (with its description; sizes and laws
+read-only), validated at start, and gains can be changed while running with ``ros2 param set``.
+Each valid state is passed to the core controller inside the subscription callback, and the
+command is published from that callback: no timer stands between a state and its answer.
+
+A state is rejected, with a throttled warning, and never reaches the adaptation laws when it
+breaks the topic contract (non-finite values, missing joint names, lengths) or when its stamp is
+not newer than the last one accepted (a duplicate or a reordered message).
+
+Publishes ``/effort_controller/commands`` (std_msgs/Float64MultiArray, ``data = [u]``) and
+``~/internals`` (std_msgs/Float64MultiArray: ``data[0]`` the state's stamp in s, then the
+controller's signals; ``layout.dim[0].label`` lists their names, comma-separated).
+Services: ``~/reset`` (std_srvs/Trigger) restores the controller's initial state.
+"""
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+
+from . import qos
+from .plant_simulator import COMMAND_TOPIC, ns_from_stamp, STATE_TOPIC
+from .runtime import declare, parameter_values, reject_undeclared, run_node
+from ..core.contract import InvalidMessage, state_from_joint_state
+from ..core.controllers import (
+    CONTROLLER_TYPES, make_controller, PARAMETER_PREFIX, PARAMETER_SPECS)
+from ..core.params import load_parameters, ParameterError, require_float
+from ..core.plant import DEFAULT_PLANT_FILE, PlantParams
+
+
+class ControllerNode(Node):
+    """The controller node (see the module docstring)."""
+
+    def __init__(self):
+        super().__init__('controller')
+        self._specs = {}
+        self._declare_parameters()
+        reject_undeclared(self)
+        values = parameter_values(self, self._names)
+        self.controller_type = values['controller_type']
+        if self.controller_type not in CONTROLLER_TYPES:
+            raise ParameterError(f'controller_type {self.controller_type!r} is not one of '
+                                 f'{list(CONTROLLER_TYPES)}')
+        rate = require_float(values, 'rate_hz', 1.0, 20000.0)
+        plant = PlantParams.from_parameters(values)
+        self.controller = make_controller(self.controller_type, values, 1.0 / rate, plant)
+        self._prefix = PARAMETER_PREFIX[self.controller_type]
+        self._last_stamp_ns = None
+        self.executor_kind = values['executor']
+        self.rejected = 0
+
+        self.command_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC,
+                                                 qos.COMMAND_PUBLISHER)
+        self.internals_pub = self.create_publisher(Float64MultiArray, '~/internals',
+                                                   qos.SIGNALS)
+        self._command = Float64MultiArray(data=[0.0])
+        self._internals = Float64MultiArray()
+        self._internals.layout.dim = [MultiArrayDimension(
+            label=','.join(('stamp_s',) + self.controller.signal_names),
+            size=len(self.controller.signal_names) + 1, stride=1)]
+        self.create_subscription(JointState, STATE_TOPIC, self._on_state, qos.STATE_CONTROL)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f'{self.controller_type} at {rate:g} Hz nominal, limit '
+            f'{self.controller.max_torque_nm:g} N m, signals: '
+            f'{", ".join(self.controller.signal_names)}')
+
+    def _declare_parameters(self):
+        self._names = []
+
+        def add(name, default, description, read_only=True):
+            declare(self, name, default, description, read_only)
+            self._names.append(name)
+
+        add('controller_type', 'dual_ann', f'one of {", ".join(CONTROLLER_TYPES)}')
+        add('rate_hz', 1000.0, 'nominal control rate, Hz (the period when stamps give none)')
+        add('max_torque_nm', 50.0, 'output saturation, N m', read_only=False)
+        add('executor', 'events', 'events (rclpy.experimental.EventsExecutor) or single')
+        for controller_type in ('dual_ann', 'moreno', 'sicard', 'lqr'):
+            prefix = PARAMETER_PREFIX[controller_type]
+            for spec in PARAMETER_SPECS[controller_type]:
+                name = f'{prefix}.{spec.name}'
+                add(name, spec.default, spec.description, read_only=not spec.runtime)
+                self._specs[name] = spec
+        for name, value in load_parameters([DEFAULT_PLANT_FILE], 'controller').items():
+            add(name, value, 'plant model, used by lqr only')
+
+    def _on_state(self, msg):
+        try:
+            state = state_from_joint_state(msg.name, msg.position, msg.velocity)
+        except InvalidMessage as error:
+            self._reject(str(error))
+            return
+        stamp_ns = ns_from_stamp(msg.header.stamp)
+        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
+            self._reject(f'stamp {stamp_ns} ns is not newer than {self._last_stamp_ns} ns')
+            return
+        self._last_stamp_ns = stamp_ns
+        stamp_s = stamp_ns * 1e-9
+        self._command.data[0] = self.controller.step(stamp_s, *state)
+        self.command_pub.publish(self._command)
+        self._internals.data = [stamp_s] + self.controller.signals
+        self.internals_pub.publish(self._internals)
+
+    def _reject(self, reason):
+        self.rejected += 1
+        self.get_logger().warning(f'joint_states rejected ({self.rejected} so far): {reason}',
+                                  throttle_duration_sec=1.0)
+
+    def _on_reset(self, _request, response):
+        self.controller.reset()
+        response.success = True
+        response.message = f'{self.controller_type} reset to its initial weights'
+        return response
+
+    def _on_set_parameters(self, parameters):
+        updates = []
+        for parameter in parameters:
+            name, value = parameter.name, parameter.value
+            if name == 'max_torque_nm':
+                try:
+                    require_float({name: value}, name, 0.0, inclusive=False)
+                except ParameterError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+                updates.append(('max_torque_nm', value))
+                continue
+            spec = self._specs.get(name)
+            if spec is None or not name.startswith(self._prefix + '.'):
+                continue  # another controller type's gain: accepted, unused
+            try:
+                require_float({spec.name: value}, spec.name, spec.low, spec.high)
+            except ParameterError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            updates.append((spec.kwarg, value))
+        for kwarg, value in updates:
+            if kwarg == 'max_torque_nm':
+                self.controller.max_torque_nm = float(value)
+            else:
+                self.controller.set_gain(kwarg, value)
+            self.get_logger().info(f'{kwarg} set to {value}')
+        return SetParametersResult(successful=True)
+
+
+def main(args=None):
+    """Run the controller node."""
+    return run_node(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,91 @@
+"""
+disturbance_injector: disturbance scenarios published on /disturbance, timed on the node clock.
+
+Scenarios (parameter ``kind``): ``pulse`` (the paper's: ``torque_nm`` 0.5 N m on
+``pendulum_joint`` for ``duration_s`` 0.1 s from ``start_s``), ``step``, ``periodic`` (a pulse
+every ``period_s``), ``noise`` (seeded Gaussian, ``std_nm``, each sample held ``hold_s``) and
+``none``. Times are measured from the plant's time origin: the stamp of the first /joint_states
+this node sees (0 in lockstep, the plant's start in realtime).
+
+Message: sensor_msgs/JointState with ``header.stamp`` = the time from which the torque applies,
+``name`` = the joint(s), ``effort`` = the torque(s) in N m, held until the joint's next message.
+Each event is published ``lookahead_s`` of node-clock time before it applies (a timer on the
+node clock, so under ``use_sim_time`` it follows the simulation), so the plant has it in hand
+when its period starts; the plant echoes what it applied in /joint_states effort.
+"""
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from . import qos
+from .plant_simulator import DISTURBANCE_TOPIC, ns_from_stamp, stamp_from_ns, STATE_TOPIC
+from .runtime import declare, parameter_values, reject_undeclared, run_node
+from ..core import disturbance
+from ..core.contract import JOINT_NAMES
+from ..core.params import require_float
+
+
+class DisturbanceInjector(Node):
+    """The disturbance injector node (see the module docstring)."""
+
+    def __init__(self):
+        super().__init__('disturbance_injector')
+        names = []
+        for name, default, description in (
+                ('kind', 'pulse', f'one of {", ".join(disturbance.KINDS)}'),
+                ('joint', 'pendulum_joint', 'arm_joint or pendulum_joint'),
+                ('start_s', 5.0, 'start, s after the plant time origin'),
+                ('torque_nm', 0.5, 'torque of pulse, step and periodic, N m'),
+                ('duration_s', 0.1, 'pulse length, s'),
+                ('period_s', 1.0, 'periodic: time between pulse starts, s'),
+                ('std_nm', 0.05, 'noise: standard deviation, N m'),
+                ('hold_s', 0.01, 'noise: each sample is held this long, s'),
+                ('seed', 0, 'noise: random seed'),
+                ('horizon_s', 3600.0, 'periodic and noise end here, s'),
+                ('lookahead_s', 1.0, 'publish each event this long before it applies, s'),
+                ('publish_period_s', 0.05, 'how often the schedule is checked, s')):
+            declare(self, name, default, description, read_only=True)
+            names.append(name)
+        reject_undeclared(self)
+        values = parameter_values(self, names)
+        self.events = disturbance.events_from_parameters(values,
+                                                         require_float(values, 'horizon_s', 0.0))
+        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0))
+        self._next = 0
+        self._origin_ns = None
+        self.pub = self.create_publisher(JointState, DISTURBANCE_TOPIC, qos.DISTURBANCE)
+        self._peek = self.create_subscription(JointState, STATE_TOPIC, self._on_first_state,
+                                              qos.STATE_PEEK)
+        self.create_timer(require_float(values, 'publish_period_s', 1e-3), self._publish_due)
+        self.get_logger().info(f'{values["kind"]} on {values["joint"]}: {len(self.events)} '
+                               f'events, published {self.lookahead_ns * 1e-9:g} s ahead')
+
+    def _on_first_state(self, msg):
+        if self._origin_ns is None:
+            self._origin_ns = ns_from_stamp(msg.header.stamp)
+            self.get_logger().info(f'plant time origin: {self._origin_ns * 1e-9:.6f} s')
+            # One sample was all this node needed: stop receiving 1 kHz.
+            self.destroy_subscription(self._peek)
+
+    def _publish_due(self):
+        if self._origin_ns is None:
+            return
+        horizon = self.get_clock().now().nanoseconds + self.lookahead_ns
+        while self._next < len(self.events):
+            event = self.events[self._next]
+            time_ns = self._origin_ns + event.time_ns
+            if time_ns > horizon:
+                break
+            msg = JointState(name=[JOINT_NAMES[event.joint]], effort=[event.torque_nm])
+            msg.header.stamp = stamp_from_ns(time_ns)
+            self.pub.publish(msg)
+            self._next += 1
+
+
+def main(args=None):
+    """Run the disturbance_injector node."""
+    return run_node(DisturbanceInjector, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

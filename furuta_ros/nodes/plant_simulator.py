@@ -1,0 +1,388 @@
+"""
+plant_simulator: the core plant stepped on its own clock, publishing /joint_states.
+
+Two modes (parameter ``mode``):
+
+- ``realtime``: a dedicated loop on absolute deadlines (start + k * period, never "sleep one
+  period from now", which drifts), not an rclpy timer; it spins the executor while it waits. At tick k it integrates the period that ended,
+  under the newest command (zero-order hold: a command that arrived within the period is applied
+  over that whole period, the usual zero-delay idealisation; one that missed the tick waits for
+  the next) and the disturbance in force at the start of the period, then publishes state k.
+- ``lockstep``: publishes /clock = k * period and state k, then waits for the command answering
+  state k before it integrates period k. The graph then computes exactly what the offline
+  simulator computes, as fast as DDS allows.
+
+Both: command watchdog (no fresh command for ``command_timeout_s``: zero torque, logged once),
+torque saturation, ``~/reset`` (std_srvs/Trigger) back to the initial state, disturbances from
+/disturbance (sensor_msgs/JointState events, see furuta_ros.core.disturbance), loop statistics
+on /diagnostics (diagnostic_msgs/DiagnosticArray) every ``stats_period_s``. ``effort`` of each
+state holds the torques applied on each joint over the period that ended at it.
+"""
+
+import math
+import time
+
+from builtin_interfaces.msg import Time
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from . import qos
+from .runtime import declare, parameter_values, reject_undeclared, run_node
+from ..core import disturbance
+from ..core.contract import (
+    InvalidMessage, JOINT_NAMES, joint_torques, torque_from_command, wrap_angle)
+from ..core.params import load_parameters, ParameterError, require_choice, require_float
+from ..core.params import require_int
+from ..core.plant import DEFAULT_PLANT_FILE, FurutaPlant, PlantParams
+from ..core.timing import LatencyHistogram, LoopStats
+
+MODES = ('realtime', 'lockstep')
+STATE_TOPIC = '/joint_states'
+COMMAND_TOPIC = '/effort_controller/commands'
+DISTURBANCE_TOPIC = '/disturbance'
+_FRICTION_DEFAULTS = {'friction.enabled': False,
+                      'friction.viscous_nms_per_rad': [0.0, 0.0],
+                      'friction.coulomb_static_nm': [0.0, 0.0],
+                      'friction.coulomb_dynamic_nm': [0.0, 0.0],
+                      'friction.stiction_velocity_radps': [0.1, 0.1]}
+
+
+def stamp_from_ns(ns):
+    """Return a builtin_interfaces/Time for integer nanoseconds."""
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def ns_from_stamp(stamp):
+    """Return integer nanoseconds of a builtin_interfaces/Time."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class PlantSimulator(Node):
+    """The plant simulator node (see the module docstring)."""
+
+    def __init__(self):
+        super().__init__('plant_simulator')
+        self._declare_parameters()
+        reject_undeclared(self)
+        values = parameter_values(self, self._names)
+        self.params = PlantParams.from_parameters(values)
+        self.mode = require_choice(values, 'mode', MODES)
+        rate = require_float(values, 'rate_hz', 1.0, 20000.0)
+        self.period_ns = int(round(1e9 / rate))
+        self.max_torque_nm = require_float(values, 'max_torque_nm', 0.0, inclusive=False)
+        self.command_timeout_ns = int(1e9 * require_float(values, 'command_timeout_s', 1e-4))
+        self.duration_ns = int(1e9 * require_float(values, 'duration_s', 0.0))
+        self.peer_timeout_s = require_float(values, 'peer_timeout_s', 0.0)
+        self.wait_for_subscribers = require_int(values, 'wait_for_subscribers', 0, 1000)
+        stats_period = require_float(values, 'stats_period_s', 0.01)
+        positions = values['initial_positions_rad']
+        velocities = values['initial_velocities_radps']
+        if len(positions) != 2 or len(velocities) != 2:
+            raise ParameterError('initial_positions_rad and initial_velocities_radps need '
+                                 '[arm, pendulum]')
+        self.plant = FurutaPlant(self.params, self.period_ns * 1e-9,
+                                 require_int(values, 'substeps', 1, 1000),
+                                 (positions[0], positions[1], velocities[0], velocities[1]))
+        self.publish_clock = values['publish_clock'] or self.mode == 'lockstep'
+
+        self._command = 0.0
+        self._command_seq = 0
+        self._command_ns = None  # monotonic arrival time of the newest command
+        self._reset_requested = False
+        self._stop = False
+        self._done = False
+        self.schedule = disturbance.Schedule()
+        self.stats = LoopStats(self.period_ns * 1e-9)
+        self.latency = LatencyHistogram()
+        self._published_ns = None  # monotonic time of the newest state, until answered
+        self._served_total = 0
+        self.executor_kind = values['executor']
+        self._watchdog_tripped = False
+
+        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.STATE_PUBLISHER)
+        self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
+                          if self.publish_clock else None)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
+        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
+                                 qos.COMMAND_PLANT)
+        self.create_subscription(JointState, DISTURBANCE_TOPIC, self._on_disturbance,
+                                 qos.DISTURBANCE)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_timer(stats_period, self._publish_stats)
+        self._message = JointState()
+        self._message.name = list(JOINT_NAMES)
+        self.get_logger().info(
+            f'{self.mode} at {1e9 / self.period_ns:g} Hz, reading {self.params.reading}, '
+            f'friction {"on" if self.params.friction else "off"}, start q = '
+            f'[{positions[0]:.4f}, {positions[1]:.4f}] rad, watchdog '
+            f'{self.command_timeout_ns * 1e-9:g} s, limit {self.max_torque_nm:g} N m')
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _declare_parameters(self):
+        plant_defaults = load_parameters([DEFAULT_PLANT_FILE], 'plant_simulator')
+        self._names = []
+
+        def add(name, default, description, read_only=True):
+            declare(self, name, default, description, read_only)
+            self._names.append(name)
+
+        add('mode', 'realtime', 'realtime (wall clock, zero-order hold) or lockstep (sim time)')
+        add('rate_hz', 1000.0, 'plant loop and /joint_states rate, Hz')
+        add('substeps', 1, 'RK4 substeps per period')
+        add('initial_positions_rad', [0.0, math.radians(30.0)], '[q0, q1] at start and reset')
+        add('initial_velocities_radps', [0.0, 0.0], '[dq0, dq1] at start and reset')
+        add('max_torque_nm', 50.0, 'arm torque saturation, N m')
+        add('command_timeout_s', 0.02,
+            'watchdog: zero torque when no command is fresher than this; in lockstep, how long '
+            'to wait for the command of a state (wall time)')
+        add('duration_s', 0.0, 'stop after this much plant time; 0 runs until shut down')
+        add('peer_timeout_s', 30.0, 'wait at most this long for the peers before starting')
+        add('wait_for_subscribers', 1,
+            'start once this many /joint_states subscribers are matched (lockstep also waits '
+            'for a command publisher); 0 starts at once')
+        add('stats_period_s', 1.0, 'period of the loop statistics on /diagnostics')
+        add('publish_clock', False, 'publish /clock (always on in lockstep)')
+        add('executor', 'events', 'events (rclpy.experimental.EventsExecutor) or single')
+        for name, value in plant_defaults.items():
+            add(name, value, f'plant parameter (default from {DEFAULT_PLANT_FILE})')
+        for name, value in _FRICTION_DEFAULTS.items():
+            add(name, value, 'joint friction (config/friction_adams.yaml)')
+
+    # -- callbacks ------------------------------------------------------------------------------
+    def _on_command(self, msg):
+        try:
+            torque = torque_from_command(msg.data)
+        except InvalidMessage as error:
+            self.get_logger().warning(f'command rejected: {error}', throttle_duration_sec=1.0)
+            return
+        now = time.monotonic_ns()
+        self._command = torque
+        self._command_seq += 1
+        self._command_ns = now
+        if self._published_ns is not None:
+            # The round trip: this state's publication to its command's arrival.
+            self.latency.record((now - self._published_ns) * 1e-9)
+            self._published_ns = None
+
+    def _on_disturbance(self, msg):
+        try:
+            torques = joint_torques(msg.name, msg.effort)
+        except InvalidMessage as error:
+            self.get_logger().warning(f'disturbance rejected: {error}',
+                                      throttle_duration_sec=1.0)
+            return
+        time_ns = ns_from_stamp(msg.header.stamp)
+        for joint, torque in torques.items():
+            self.schedule.add(disturbance.Event(time_ns, joint, torque))
+
+    def _on_reset(self, _request, response):
+        self._reset_requested = True
+        response.success = True
+        response.message = 'plant returns to its initial state at the next period'
+        return response
+
+    def _publish_stats(self):
+        summary = self.stats.summary()
+        self.stats.window_reset()
+        age = self._command_age_s()
+        status = DiagnosticStatus(name='plant_simulator: loop', hardware_id='simulator')
+        status.level = DiagnosticStatus.OK if not self._watchdog_tripped else DiagnosticStatus.WARN
+        status.message = 'watchdog: zero torque' if self._watchdog_tripped else 'running'
+        run = {f'run_{k}': v for k, v in self.run_summary().items()}
+        values = {'mode': self.mode, **{k: f'{v:.9g}' for k, v in {**summary, **run}.items()},
+                  'command_age_s': f'{age:.6f}' if age is not None else 'none'}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
+
+    # -- the loop -------------------------------------------------------------------------------
+    def _command_age_s(self):
+        if self._command_ns is None:
+            return None
+        return (time.monotonic_ns() - self._command_ns) * 1e-9
+
+    def _applied_torque(self, now_ns):
+        """Return the saturated command, or zero if the watchdog has tripped."""
+        fresh = (self._command_ns is not None
+                 and now_ns - self._command_ns <= self.command_timeout_ns)
+        if not fresh and not self._watchdog_tripped:
+            self._watchdog_tripped = True
+            self.get_logger().warning('no fresh command: applying zero torque')
+        elif fresh and self._watchdog_tripped:
+            self._watchdog_tripped = False
+            self.get_logger().info('commands resumed')
+        if not fresh:
+            return 0.0
+        return max(-self.max_torque_nm, min(self.max_torque_nm, self._command))
+
+    def _publish_state(self, stamp_ns, effort):
+        q0, q1, dq0, dq1 = self.plant.state
+        msg = self._message
+        msg.header.stamp = stamp_from_ns(stamp_ns)
+        # The pendulum angle is wrapped to [-pi, pi); the arm turns without limit.
+        msg.position = [q0, wrap_angle(q1)]
+        msg.velocity = [dq0, dq1]
+        msg.effort = list(effort)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=msg.header.stamp))
+        self._published_ns = time.monotonic_ns()
+        self.state_pub.publish(msg)
+
+    def _step(self, tau_arm, time_ns):
+        d_arm, d_pendulum = self.schedule.torques(time_ns)
+        if self._reset_requested:
+            self._reset_requested = False
+            self.plant.reset()
+            self.get_logger().info('plant reset to its initial state')
+        self.plant.step(tau_arm + d_arm, d_pendulum)
+        return (tau_arm + d_arm, d_pendulum)
+
+    def drive(self, executor):
+        """
+        Run the loop on the executor's thread (called by runtime.spin), in either mode.
+
+        One thread does everything: between deadlines it spins the executor, which returns as
+        soon as a command (or a service call) is in. No second thread competes for the GIL, so a
+        command is handled when it arrives, not when the interpreter next switches threads.
+        """
+        def spin_once(timeout_s):
+            executor.spin_once(timeout_sec=max(timeout_s, 0.0))
+
+        try:
+            if self.mode == 'lockstep':
+                self._run_lockstep(spin_once)
+            else:
+                self._run_realtime(spin_once)
+            wall = time.monotonic() - self._loop_started
+            self.get_logger().info('done: ' + ', '.join(
+                f'{k}={v:.9g}' for k, v in self.run_summary(wall).items()))
+        except Exception as error:  # noqa: B902 - a dead loop must be visible, not silent
+            self.get_logger().error(f'plant loop stopped: {error!r}')
+            self.exit_code = 1
+        finally:
+            self._done = True
+
+    def _running(self):
+        return not self._stop and rclpy.ok(context=self.context)
+
+    def _run_realtime(self, spin_once):
+        self._wait_for_peers(spin_once, need_controller=False)
+        self._loop_started = time.monotonic()
+        period = self.period_ns
+        clock = self.get_clock()
+        start = time.monotonic_ns()
+        stamp_ns = clock.now().nanoseconds
+        self._publish_state(stamp_ns, (0.0, 0.0))
+        k, last_tick, seq_published = 0, start, 0
+        while self._running():
+            k += 1
+            deadline = start + k * period
+            while True:
+                remaining = deadline - time.monotonic_ns()
+                if remaining <= 0:
+                    break
+                spin_once(remaining * 1e-9)
+            now = time.monotonic_ns()
+            served = self._command_seq > seq_published
+            tau = self._applied_torque(now)
+            effort = self._step(tau, stamp_ns)
+            stamp_ns = clock.now().nanoseconds
+            seq_published = self._command_seq
+            age = self._command_age_s()
+            self.stats.record((now - last_tick) * 1e-9, (now - deadline) * 1e-9, served,
+                              age if age is not None else math.inf)
+            self._served_total += served
+            last_tick = now
+            self._publish_state(stamp_ns, effort)
+            if self.duration_ns and k * period >= self.duration_ns:
+                break
+
+    def _wait_for_peers(self, spin_once, need_controller):
+        """Wait (``peer_timeout_s`` at most) for the subscribers and, if asked, a controller."""
+        deadline = time.monotonic() + self.peer_timeout_s
+        while self._running() and time.monotonic() < deadline:
+            if (self.count_subscribers(STATE_TOPIC) >= self.wait_for_subscribers
+                    and (not need_controller or self.count_publishers(COMMAND_TOPIC) > 0)):
+                if self.wait_for_subscribers or need_controller:
+                    end = time.monotonic() + 0.2  # let discovery complete on both sides
+                    while time.monotonic() < end:
+                        spin_once(0.02)
+                return True
+            spin_once(0.01)
+        self.get_logger().warning(
+            f'started without its peers: {self.count_subscribers(STATE_TOPIC)} subscribers, '
+            f'{self.count_publishers(COMMAND_TOPIC)} command publishers')
+        return False
+
+    def _run_lockstep(self, spin_once):
+        self._wait_for_peers(spin_once, need_controller=True)
+        self._loop_started = time.monotonic()
+        period, timeout_ns = self.period_ns, self.command_timeout_ns
+        k, effort = 0, (0.0, 0.0)
+        while self._running():
+            time_ns = k * period
+            seq = self._command_seq
+            self._publish_state(time_ns, effort)
+            if self.duration_ns and time_ns >= self.duration_ns:
+                break
+            tic = time.monotonic_ns()
+            # While the watchdog has tripped, wait one period only: the run goes on at about
+            # real time until a controller answers again.
+            wait_until = tic + (period if self._watchdog_tripped else timeout_ns)
+            while self._command_seq == seq and self._running():
+                left = wait_until - time.monotonic_ns()
+                if left <= 0:
+                    break
+                spin_once(min(left * 1e-9, 0.05))
+            served = self._command_seq > seq
+            if served:
+                tau = max(-self.max_torque_nm, min(self.max_torque_nm, self._command))
+                if self._watchdog_tripped:
+                    self._watchdog_tripped = False
+                    self.get_logger().info('commands resumed')
+            else:
+                tau = self._applied_torque(math.inf)
+            effort = self._step(tau, time_ns)
+            now = time.monotonic_ns()
+            self.stats.record((now - tic) * 1e-9, 0.0, served, (now - tic) * 1e-9)
+            self._served_total += served
+            k += 1
+
+    def run_summary(self, wall_s=None):
+        """Return run-wide figures: periods, rate, overruns, served fraction, latency."""
+        steps = self.stats.total_cycles
+        summary = {'periods': float(steps), 'overruns': float(self.stats.total_overruns),
+                   'served_fraction': self._served_total / steps if steps else 0.0}
+        if wall_s:
+            summary['wall_s'] = wall_s
+            summary['rate_hz'] = steps / wall_s
+        for q in (50, 99):
+            value = self.latency.percentile(q)
+            if value is not None:
+                summary[f'latency_p{q}_s'] = value
+        if self.latency.count:
+            summary['latency_max_s'] = self.latency.max_s
+        return summary
+
+    def finished(self):
+        """Return True once the loop has ended (duration reached or failure)."""
+        return self._done
+
+    def close(self):
+        """Stop the loop (node shutdown)."""
+        self._stop = True
+
+
+def main(args=None):
+    """Run the plant_simulator node."""
+    return run_node(PlantSimulator, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,107 @@
+"""
+Node plumbing shared by every node: parameters from specs, the executor, the Jazzy main idiom.
+
+The EventsExecutor of rclpy 7.1.6 (rclpy.experimental) serves a 1 kHz stream far better than
+the default executor, but its ``spin()`` busy-loops and ignores signals; bounded
+``spin_once(timeout_sec=...)`` loops work, so every node spins that way (README, Benchmarks).
+"""
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+
+from ..core.params import ParameterError
+
+EXECUTORS = ('events', 'single')
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+
+
+def declare(node, name, default, description, read_only=False):
+    """Declare a parameter with a descriptor (type from the default) and return its value."""
+    if isinstance(default, (list, tuple)):
+        default = [float(v) for v in default]
+        kind = ParameterType.PARAMETER_DOUBLE_ARRAY
+    else:
+        kind = _TYPES[type(default)]
+    descriptor = ParameterDescriptor(description=description, read_only=read_only, type=kind)
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def parameter_values(node, names):
+    """Return {name: value} of declared parameters (lists as lists)."""
+    values = {}
+    for name in names:
+        value = node.get_parameter(name).value
+        values[name] = list(value) if hasattr(value, '__len__') and not isinstance(
+            value, str) else value
+    return values
+
+
+def reject_undeclared(node):
+    """Raise ParameterError if a parameter file or -p set a parameter the node does not have."""
+    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    declared = set(node._parameters) if hasattr(node, '_parameters') else set()
+    unknown = sorted(name for name in overrides if name not in declared
+                     and name not in ('use_sim_time', 'start_type_description_service'))
+    if unknown:
+        raise ParameterError(f'{node.get_name()}: unknown parameters {unknown}')
+
+
+def make_executor(kind='events'):
+    """Return an executor: ``events`` (rclpy.experimental.EventsExecutor) or ``single``."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind == 'single':
+        return SingleThreadedExecutor()
+    raise ParameterError(f'executor must be one of {EXECUTORS}, got {kind!r}')
+
+
+def spin(node, executor_kind='events', done=None):
+    """
+    Spin ``node`` in bounded steps until shutdown or ``done()`` is true.
+
+    A node with a ``drive(executor)`` method runs its own loop on this thread instead (the
+    lockstep plant: publishing, then spinning until the answer is in, with no thread hand-off).
+    """
+    executor = make_executor(executor_kind)
+    executor.add_node(node)
+    try:
+        drive = getattr(node, 'drive', None)
+        if drive is not None:
+            drive(executor)
+        while rclpy.ok() and not (done is not None and done()):
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.remove_node(node)
+
+
+def run_node(factory, args=None):
+    """
+    Run a node the Jazzy way: init, build, spin, clean up; return the process exit code.
+
+    Invalid parameters end the process with code 2 and one clear error line.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        spin(node, getattr(node, 'executor_kind', 'events'), getattr(node, 'finished', None))
+        code = getattr(node, 'exit_code', 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as error:
+        print(f'[ERROR] invalid parameters: {error}', file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,300 @@
+"""
+``furuta-ros run``: the node graph as separate OS processes, supervised, on a private domain.
+
+Each node is started as ``ros2 run`` would start it (the installed executable, with
+``--ros-args --params-file ...``), on a ROS domain leased for this run (a lock file per domain
+id, so two runs on one machine never share one) with discovery kept on localhost. The supervisor
+is itself a small rclpy node that collects /joint_states and the commands, so a run reports its
+outcome (balanced or fell, the paper's metrics) without a recorder.
+"""
+
+from dataclasses import dataclass, field
+import fcntl
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from ..core.contract import JOINT_NAMES
+from ..core.params import config_path
+
+PACKAGE = 'furuta_ros'
+DOMAIN_RANGE = (20, 99)
+LOCK_DIR = os.path.join(tempfile.gettempdir(), 'furuta_ros_domains')
+
+
+class DomainLease:
+    """Hold an exclusive ROS_DOMAIN_ID for the life of a run (released on exit or crash)."""
+
+    def __init__(self, domain_id=None):
+        self.domain_id, self._handle = domain_id, None
+
+    def __enter__(self):
+        """Lease the requested domain, or the first free one in DOMAIN_RANGE."""
+        os.makedirs(LOCK_DIR, exist_ok=True)
+        candidates = [self.domain_id] if self.domain_id is not None else range(
+            DOMAIN_RANGE[0], DOMAIN_RANGE[1] + 1)
+        for candidate in candidates:
+            handle = open(os.path.join(LOCK_DIR, f'{candidate}.lock'), 'w')
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                handle.close()
+                continue
+            self.domain_id, self._handle = candidate, handle
+            return self
+        raise RuntimeError(f'no free ROS domain id in {candidates}')
+
+    def __exit__(self, *_):
+        """Release the lease."""
+        self._handle.close()
+
+
+def executable(name):
+    """
+    Return the command that starts node ``name`` the way ``ros2 run furuta_ros name`` does.
+
+    Looks in ``lib/furuta_ros`` of every AMENT_PREFIX_PATH entry (a colcon install), then beside
+    the running interpreter (a virtual environment's console scripts); falls back to
+    ``python -m furuta_ros.nodes.<name>``.
+    """
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    for prefix in prefixes:
+        path = os.path.join(prefix, 'lib', PACKAGE, name)
+        if os.access(path, os.X_OK):
+            return [path]
+    beside = os.path.join(os.path.dirname(sys.executable), name)
+    if os.access(beside, os.X_OK):
+        return [beside]
+    found = shutil.which(name)
+    if found:
+        return [found]
+    return [sys.executable, '-m', f'{PACKAGE}.nodes.{name}']
+
+
+def graph_environment(domain_id):
+    """Return the environment of a run's processes: its domain, discovery on localhost."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+@dataclass
+class NodeSpec:
+    """One process of the graph: executable name and its ROS arguments."""
+
+    name: str
+    params_files: tuple = ()
+    params: dict = field(default_factory=dict)
+
+    def command(self):
+        """Return the full command line."""
+        args = ['--ros-args']
+        for path in self.params_files:
+            args += ['--params-file', config_path(path)]
+        for key, value in self.params.items():
+            # Node-qualified: a bare -p counts as a wildcard, which a parameter file's
+            # node-specific entry overrides whatever the order.
+            args += ['-p', f'{self.name}:{key}:={_ros_value(value)}']
+        return executable(self.name) + args
+
+
+def _ros_value(value):
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_ros_value(v) for v in value) + ']'
+    return str(value)
+
+
+class Process:
+    """A started node process whose output goes to a log file."""
+
+    def __init__(self, spec, env, log_dir):
+        self.spec = spec
+        self.log_path = os.path.join(log_dir, f'{spec.name}.log')
+        self._log = open(self.log_path, 'w', encoding='utf-8')
+        self.popen = subprocess.Popen(spec.command(), env=env, stdout=self._log,
+                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                      start_new_session=True)
+
+    def poll(self):
+        """Return the exit code, or None while running."""
+        return self.popen.poll()
+
+    def stop(self, timeout_s=5.0):
+        """SIGINT, then SIGKILL after ``timeout_s``; return the exit code."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+        self._log.close()
+        return self.popen.returncode
+
+    def log(self):
+        """Return what the process printed."""
+        if not self._log.closed:
+            self._log.flush()
+        with open(self.log_path, encoding='utf-8', errors='replace') as handle:
+            return handle.read()
+
+
+@dataclass
+class GraphResult:
+    """What the supervisor saw: states (as the controller saw them), commands, exit codes."""
+
+    stamps_ns: np.ndarray
+    state: np.ndarray
+    effort: np.ndarray
+    commands: np.ndarray
+    exit_codes: dict
+    logs: dict
+    interrupted: bool = False
+
+    @property
+    def t(self):
+        """Time since the first state, s."""
+        return (self.stamps_ns - self.stamps_ns[0]) * 1e-9 if len(self.stamps_ns) else (
+            np.zeros(0))
+
+    def missing_periods(self, period_ns):
+        """Return how many periods have no state (gaps in the stamps)."""
+        if len(self.stamps_ns) < 2:
+            return 0
+        gaps = np.diff(self.stamps_ns)
+        return int(np.sum(np.maximum(np.round(gaps / period_ns) - 1, 0)))
+
+
+class _Collector:
+    """The supervisor's rclpy side: collects /joint_states and commands of the run."""
+
+    def __init__(self, domain_id, subscribe=True):
+        import rclpy
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('furuta_run_supervisor', context=self.context)
+        # Keep every sample: RELIABLE (matches the RELIABLE publishers) and a deep history.
+        lossless = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        self.stamps, self.states, self.efforts, self.commands = [], [], [], []
+        if subscribe:
+            self.node.create_subscription(JointState, '/joint_states', self._on_state,
+                                          lossless)
+            self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                          self._on_command, lossless)
+        from rclpy.experimental import EventsExecutor
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on_state(self, msg):
+        names = list(msg.name)
+        arm, pendulum = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
+        self.stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        self.states.append((msg.position[arm], msg.position[pendulum], msg.velocity[arm],
+                            msg.velocity[pendulum]))
+        effort = list(msg.effort)
+        self.efforts.append((effort[arm], effort[pendulum]) if len(effort) == len(names)
+                            else (0.0, 0.0))
+
+    def _on_command(self, msg):
+        self.commands.append(msg.data[0] if len(msg.data) == 1 else float('nan'))
+
+    def spin_for(self, seconds):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and self.context.ok():
+            self.executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(),
+                                                              0.0)))
+
+    def publishers(self, topic):
+        return self.node.count_publishers(topic)
+
+    def subscribers(self, topic):
+        return self.node.count_subscribers(topic)
+
+    def close(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None, collect=True):
+    """
+    Start ``nodes`` (NodeSpecs; the one named plant_simulator or hardware_driver last), wait
+    until the plant exits, stop the others, return a GraphResult.
+
+    The plant is started once the other nodes are on the graph, so the first states are not
+    published into the void. ``collect=False`` keeps the supervisor off the state stream (it
+    then only watches the processes): what a benchmark of the nodes alone wants.
+    """
+    log_dir = log_dir or tempfile.mkdtemp(prefix='furuta_run_')
+    os.makedirs(log_dir, exist_ok=True)
+    plant_names = ('plant_simulator', 'hardware_driver')
+    with DomainLease(domain_id) as lease:
+        env = graph_environment(lease.domain_id)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        collector = _Collector(lease.domain_id, subscribe=collect)
+        processes, interrupted = {}, False
+        try:
+            for spec in nodes:
+                if spec.name not in plant_names:
+                    processes[spec.name] = Process(spec, env, log_dir)
+            _wait_for_peers(collector, processes, 30.0)
+            for spec in nodes:
+                if spec.name in plant_names:
+                    processes[spec.name] = Process(spec, env, log_dir)
+            plant = next((processes[n] for n in plant_names if n in processes), None)
+            deadline = time.monotonic() + timeout_s
+            while plant is not None and plant.poll() is None and time.monotonic() < deadline:
+                collector.spin_for(0.1)
+                if not collector.context.ok():
+                    interrupted = True
+                    break
+                if any(p.poll() not in (None, 0) for p in processes.values() if p is not plant):
+                    break  # a node died: stop the run and report it
+            collector.spin_for(0.3)  # the last states in flight
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            codes = {name: process.stop() for name, process in reversed(processes.items())}
+            logs = {name: process.log() for name, process in processes.items()}
+            collector.close()
+    if stream is not None:
+        for name, code in codes.items():
+            if code not in (0, -signal.SIGINT):
+                stream.write(f'{name} exited with {code}; its log:\n{logs[name][-2000:]}\n')
+    return GraphResult(
+        stamps_ns=np.array(collector.stamps, dtype=np.int64),
+        state=np.array(collector.states, dtype=float).reshape(-1, 4),
+        effort=np.array(collector.efforts, dtype=float).reshape(-1, 2),
+        commands=np.array(collector.commands, dtype=float), exit_codes=codes, logs=logs,
+        interrupted=interrupted)
+
+
+def _wait_for_peers(collector, processes, timeout_s):
+    """Wait until the started nodes' publishers are visible (or one of them has died)."""
+    wanted = []
+    if 'controller' in processes:
+        wanted.append('/effort_controller/commands')
+    if 'disturbance_injector' in processes:
+        wanted.append('/disturbance')
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        collector.spin_for(0.05)
+        if all(collector.publishers(topic) > 0 for topic in wanted):
+            return
+        if any(p.poll() is not None for p in processes.values()):
+            return
