@@ -20,14 +20,13 @@ import subprocess
 import sys
 import time
 
+from furuta_ros.nodes.runtime import make_executor
+from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, run_graph
 import numpy as np
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-from furuta_ros.nodes.runtime import make_executor
-from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, run_graph
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -165,8 +164,9 @@ def main():
     for kind in kinds:
         b, rt, ls = (results[f'{p}_{kind}'] for p in ('bare', 'ours_realtime', 'ours_lockstep'))
         print(f'--- executor: {kind}')
-        print(f'bare echo   realtime: {b["rate_hz"]:7.1f} Hz, served {100 * b["served_fraction"]:6.2f} %,'
-              f' latency p50 {1e6 * b["latency_p50_s"]:6.0f} us, p99 '
+        print(f'bare echo   realtime: {b["rate_hz"]:7.1f} Hz, served '
+              f'{100 * b["served_fraction"]:6.2f} %, latency p50 '
+              f'{1e6 * b["latency_p50_s"]:6.0f} us, p99 '
               f'{1e6 * b["latency_p99_s"]:6.0f} us, max {1e6 * b["latency_max_s"]:6.0f} us')
         print(f'ours        realtime: {rt["rate_hz"]:7.1f} Hz, served '
               f'{100 * rt["served_fraction"]:6.2f} %, latency p50 '

@@ -6,14 +6,13 @@ Started by bench_graph.py as its own process: ``python bench/echo_node.py events
 
 import sys
 
+from furuta_ros.nodes.runtime import make_executor
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-from furuta_ros.nodes.runtime import make_executor
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                  reliability=ReliabilityPolicy.RELIABLE)

@@ -34,7 +34,7 @@ class Event:
 
 
 def pulse(start_s, duration_s, torque_nm, joint=1):
-    """Return the events of a rectangular pulse (the paper's: 0.5 N*m for 0.1 s, joint 1)."""
+    """Return the two events of a rectangular pulse; the paper's is 0.5 N*m for 0.1 s."""
     return [Event(to_ns(start_s), joint, torque_nm),
             Event(to_ns(start_s + duration_s), joint, 0.0)]
 

@@ -40,7 +40,7 @@ class Pulse:
             raise ValueError('pulse duration must be >= 0')
 
     def events(self):
-        """Return the pulse as disturbance schedule events (the graph's representation)."""
+        """Return the pulse as disturbance schedule events, as the graph carries it."""
         return disturbance.pulse(self.start_s, self.duration_s, self.torque_nm,
                                  JOINTS.index(self.joint))
 

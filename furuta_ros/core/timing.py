@@ -92,7 +92,7 @@ class LatencyHistogram:
             self.max_s = latency_s
 
     def percentile(self, q):
-        """Return the q-th percentile (0-100), as the upper edge of its bin; None if empty."""
+        """Return the q-th percentile, q in [0, 100], as the upper edge of its bin, or None."""
         if self.count == 0:
             return None
         rank = max(int(np.ceil(q / 100.0 * self.count)), 1)

@@ -4,10 +4,10 @@ plant_simulator: the core plant stepped on its own clock, publishing /joint_stat
 Two modes (parameter ``mode``):
 
 - ``realtime``: a dedicated loop on absolute deadlines (start + k * period, never "sleep one
-  period from now", which drifts), not an rclpy timer; it spins the executor while it waits. At tick k it integrates the period that ended,
-  under the newest command (zero-order hold: a command that arrived within the period is applied
-  over that whole period, the usual zero-delay idealisation; one that missed the tick waits for
-  the next) and the disturbance in force at the start of the period, then publishes state k.
+  period from now", which drifts), not an rclpy timer; it spins the executor while it waits.
+  At tick k it integrates the period that ended, under the newest command (zero-order hold: a
+  command that arrived within the period is applied over that whole period, the usual zero-delay
+  idealisation; one that missed the tick waits for the next) and the disturbance in force at the start of the period, then publishes state k.
 - ``lockstep``: publishes /clock = k * period and state k, then waits for the command answering
   state k before it integrates period k. The graph then computes exactly what the offline
   simulator computes, as fast as DDS allows.
@@ -23,8 +23,8 @@ import math
 import time
 
 from builtin_interfaces.msg import Time
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState

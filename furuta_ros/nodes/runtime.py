@@ -8,9 +8,9 @@ the default executor, but its ``spin()`` busy-loops and ignores signals; bounded
 
 import sys
 
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from ..core.params import ParameterError
 

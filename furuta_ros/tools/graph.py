@@ -233,8 +233,10 @@ class _Collector:
 
 def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None, collect=True):
     """
-    Start ``nodes`` (NodeSpecs; the one named plant_simulator or hardware_driver last), wait
-    until the plant exits, stop the others, return a GraphResult.
+    Start the nodes, the plant last; wait until the plant exits; return a GraphResult.
+
+    ``nodes`` are NodeSpecs; the one named plant_simulator or hardware_driver is the plant.
+    The others are stopped (SIGINT, then SIGKILL) when it has exited.
 
     The plant is started once the other nodes are on the graph, so the first states are not
     published into the void. ``collect=False`` keeps the supervisor off the state stream (it
