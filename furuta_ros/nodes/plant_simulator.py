@@ -7,7 +7,8 @@ Two modes (parameter ``mode``):
   period from now", which drifts), not an rclpy timer; it spins the executor while it waits.
   At tick k it integrates the period that ended, under the newest command (zero-order hold: a
   command that arrived within the period is applied over that whole period, the usual zero-delay
-  idealisation; one that missed the tick waits for the next) and the disturbance in force at the start of the period, then publishes state k.
+  idealisation; one that missed the tick waits for the next) and the disturbance in force at
+  the start of the period, then publishes state k.
 - ``lockstep``: publishes /clock = k * period and state k, then waits for the command answering
   state k before it integrates period k. The graph then computes exactly what the offline
   simulator computes, as fast as DDS allows.
