@@ -8,7 +8,7 @@ plant_simulator:
     initial_positions_rad: [0.0, 0.5235987755982988]
     initial_velocities_radps: [0.0, 0.0]
     max_torque_nm: 50.0
-    command_timeout_s: 0.02     # watchdog (realtime); lockstep waits this long, wall time
+    command_timeout_s: 0.05     # watchdog (realtime); lockstep waits this long, wall time
     duration_s: 0.0             # 0: run until shut down
     peer_timeout_s: 30.0
     wait_for_subscribers: 1     # start once this many /joint_states subscribers are matched

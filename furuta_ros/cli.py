@@ -18,6 +18,11 @@ def _experiment(args):
     return 0
 
 
+def _run(args):
+    from .tools.run import main as run_main
+    return run_main(args)
+
+
 def build_parser():
     """Return the argument parser of ``furuta-ros``."""
     parser = argparse.ArgumentParser(
@@ -36,6 +41,22 @@ def build_parser():
                                  f'paper (default: {" ".join(READINGS)})')
     experiment.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     experiment.set_defaults(handler=_experiment)
+
+    run = commands.add_parser(
+        'run', help='run a scenario through the ROS 2 node graph (one process per node)',
+        description='Start controller, disturbance_injector and plant_simulator as separate '
+                    'processes on a private ROS domain, supervise them, stop them at the end '
+                    '(or on Ctrl-C) and report the outcome.')
+    run.add_argument('scenario', help='nominal, disturbed (config/scenario_*.yaml) or a path')
+    run.add_argument('--controller', default='dual_ann',
+                     help='dual_ann, sign, shl, moreno, sicard or lqr')
+    run.add_argument('--mode', choices=['realtime', 'lockstep'], default='realtime')
+    run.add_argument('--duration', type=float, help='seconds of plant time (default: the '
+                                                    "scenario's)")
+    run.add_argument('--reading', choices=list(READINGS), default=READINGS[0])
+    run.add_argument('--friction', action='store_true', help='add the ADAMS friction model')
+    run.add_argument('--out', help='write run.json, states.npz and the node logs here')
+    run.set_defaults(handler=_run)
     return parser
 
 

@@ -25,7 +25,7 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .plant_simulator import COMMAND_TOPIC, ns_from_stamp, STATE_TOPIC
-from .runtime import declare, parameter_values, reject_undeclared, run_node
+from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
 from ..core.contract import InvalidMessage, state_from_joint_state
 from ..core.controllers import (
     CONTROLLER_TYPES, make_controller, PARAMETER_PREFIX, PARAMETER_SPECS)
@@ -51,6 +51,7 @@ class ControllerNode(Node):
         self.controller = make_controller(self.controller_type, values, 1.0 / rate, plant)
         self._prefix = PARAMETER_PREFIX[self.controller_type]
         self._last_stamp_ns = None
+        self._warnings = ThrottledWarnings(self.get_logger())
         self.executor_kind = values['executor']
         self.rejected = 0
 
@@ -110,8 +111,7 @@ class ControllerNode(Node):
 
     def _reject(self, reason):
         self.rejected += 1
-        self.get_logger().warning(f'joint_states rejected ({self.rejected} so far): {reason}',
-                                  throttle_duration_sec=1.0)
+        self._warnings.warn(f'joint_states rejected: {reason}')
 
     def _on_reset(self, _request, response):
         self.controller.reset()

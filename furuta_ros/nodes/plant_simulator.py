@@ -33,7 +33,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import qos
-from .runtime import declare, parameter_values, reject_undeclared, run_node
+from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
 from ..core import disturbance
 from ..core.contract import (
     InvalidMessage, JOINT_NAMES, joint_torques, torque_from_command, wrap_angle)
@@ -104,6 +104,7 @@ class PlantSimulator(Node):
         self._served_total = 0
         self.executor_kind = values['executor']
         self._watchdog_tripped = False
+        self._warnings = ThrottledWarnings(self.get_logger())
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.STATE_PUBLISHER)
         self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
@@ -112,7 +113,7 @@ class PlantSimulator(Node):
         self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                  qos.COMMAND_PLANT)
         self.create_subscription(JointState, DISTURBANCE_TOPIC, self._on_disturbance,
-                                 qos.DISTURBANCE)
+                                 qos.DISTURBANCE_PLANT)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(stats_period, self._publish_stats)
         self._message = JointState()
@@ -138,7 +139,7 @@ class PlantSimulator(Node):
         add('initial_positions_rad', [0.0, math.radians(30.0)], '[q0, q1] at start and reset')
         add('initial_velocities_radps', [0.0, 0.0], '[dq0, dq1] at start and reset')
         add('max_torque_nm', 50.0, 'arm torque saturation, N m')
-        add('command_timeout_s', 0.02,
+        add('command_timeout_s', 0.05,
             'watchdog: zero torque when no command is fresher than this; in lockstep, how long '
             'to wait for the command of a state (wall time)')
         add('duration_s', 0.0, 'stop after this much plant time; 0 runs until shut down')
@@ -159,7 +160,7 @@ class PlantSimulator(Node):
         try:
             torque = torque_from_command(msg.data)
         except InvalidMessage as error:
-            self.get_logger().warning(f'command rejected: {error}', throttle_duration_sec=1.0)
+            self._warnings.warn(f'command rejected: {error}')
             return
         now = time.monotonic_ns()
         self._command = torque
@@ -174,8 +175,7 @@ class PlantSimulator(Node):
         try:
             torques = joint_torques(msg.name, msg.effort)
         except InvalidMessage as error:
-            self.get_logger().warning(f'disturbance rejected: {error}',
-                                      throttle_duration_sec=1.0)
+            self._warnings.warn(f'disturbance rejected: {error}')
             return
         time_ns = ns_from_stamp(msg.header.stamp)
         for joint, torque in torques.items():

@@ -33,11 +33,16 @@ COMMAND_PLANT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 
-# /disturbance: events published ahead of their time. RELIABLE and TRANSIENT_LOCAL with a deep
-# history, so a plant that starts or reconnects late still receives the schedule it missed.
+# /disturbance: events published ahead of their time. The injector's writer is RELIABLE and
+# TRANSIENT_LOCAL with a deep history, so a TRANSIENT_LOCAL reader that joins late (a recorder
+# asking for it) still gets the schedule. The plant's reader is VOLATILE: a TRANSIENT_LOCAL
+# reader would refuse every plain (VOLATILE) publisher, such as `ros2 topic pub`.
 DISTURBANCE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DISTURBANCE_PLANT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                               reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
 
 # /clock in lockstep. RELIABLE writer (matches rclpy's BEST_EFFORT clock reader and a
 # recorder); depth 1: only the newest time matters.

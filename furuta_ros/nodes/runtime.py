@@ -6,7 +6,10 @@ the default executor, but its ``spin()`` busy-loops and ignores signals; bounded
 ``spin_once(timeout_sec=...)`` loops work, so every node spins that way (README, Benchmarks).
 """
 
+import math
+import re
 import sys
+import time
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
@@ -48,6 +51,29 @@ def reject_undeclared(node):
                      and name not in ('use_sim_time', 'start_type_description_service'))
     if unknown:
         raise ParameterError(f'{node.get_name()}: unknown parameters {unknown}')
+
+
+class ThrottledWarnings:
+    """
+    Warn at most once per ``period_s`` for each kind of problem (its text without numbers).
+
+    rclpy's ``throttle_duration_sec`` throttles per call site, so one bad stream would hide a
+    different problem reported from the same place.
+    """
+
+    def __init__(self, logger, period_s=1.0):
+        self.logger, self.period_s = logger, period_s
+        self.counts = {}
+        self._last = {}
+
+    def warn(self, reason):
+        """Count ``reason`` and log it unless its kind was logged less than period_s ago."""
+        kind = re.sub(r'[-+]?\d[\d.e+-]*', '#', reason)
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        now = time.monotonic()
+        if now - self._last.get(kind, -math.inf) >= self.period_s:
+            self._last[kind] = now
+            self.logger.warning(f'{reason} ({self.counts[kind]} of this kind so far)')
 
 
 def make_executor(kind='events'):

@@ -1,0 +1,152 @@
+"""
+``furuta-ros run SCENARIO``: one scenario through the ROS 2 graph, and its outcome.
+
+The graph: controller, disturbance_injector and plant_simulator, each its own process started
+as ``ros2 run`` starts it, with the parameter files of ``config/``: the plant reading (and the
+friction file), ``controller.yaml``, ``plant_simulator.yaml`` and ``scenario_<name>.yaml``.
+"""
+
+from dataclasses import dataclass
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+from .graph import NodeSpec, run_graph
+from ..core.controllers import CONTROLLER_TYPES
+from ..core.metrics import empty_metrics, paper_metrics
+from ..core.params import config_path, load_parameters
+from ..core.plant import plant_reading_file, READINGS
+
+MODES = ('realtime', 'lockstep')
+FALL_LIMIT_RAD = math.pi / 2.0
+
+
+def scenario_file(name):
+    """Return the parameter file of scenario ``name`` (a name in config/ or a path)."""
+    if os.path.isfile(name):
+        return name
+    return config_path(f'scenario_{name}.yaml')
+
+
+@dataclass
+class RunOutcome:
+    """A graph run's result: what arrived, whether it balanced, the paper's metrics."""
+
+    scenario: str
+    controller: str
+    mode: str
+    reading: str
+    states: int
+    commands: int
+    missing_periods: int
+    fell: bool
+    fall_time_s: float
+    metrics: dict
+    exit_codes: dict
+    graph: object = None
+
+    def row(self):
+        """Return a JSON-ready dict (no arrays)."""
+        return {'scenario': self.scenario, 'controller': self.controller, 'mode': self.mode,
+                'reading': self.reading, 'states': self.states, 'commands': self.commands,
+                'missing_periods': self.missing_periods, 'fell': self.fell,
+                'fall_time_s': self.fall_time_s, **self.metrics,
+                'exit_codes': self.exit_codes}
+
+
+def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=None,
+                reading=READINGS[0], friction=False, extra=None):
+    """
+    Return the NodeSpecs of one run.
+
+    :param extra: {node name: {parameter: value}} added last (they win).
+    """
+    scenario_path = scenario_file(scenario)
+    plant_files = (plant_reading_file(reading),) + (('friction_adams.yaml',) if friction else ())
+    lockstep = mode == 'lockstep'
+    plant_params = {'mode': mode, 'wait_for_subscribers': 3}
+    if duration_s is not None:
+        plant_params['duration_s'] = float(duration_s)
+    if lockstep:
+        plant_params['command_timeout_s'] = 1.0  # wall time to wait for each answer
+    extra = extra or {}
+    # The controller times itself by the states' stamps and reads no clock, so it needs no
+    # /clock subscription even in lockstep; the injector's timer runs on sim time there.
+    nodes = [
+        NodeSpec('controller', plant_files + ('controller.yaml', scenario_path),
+                 {'controller_type': controller, **extra.get('controller', {})}),
+        NodeSpec('disturbance_injector', ('disturbance_injector.yaml', scenario_path),
+                 {'use_sim_time': lockstep, **extra.get('disturbance_injector', {})}),
+        NodeSpec('plant_simulator', plant_files + ('plant_simulator.yaml', scenario_path),
+                 {**plant_params, **extra.get('plant_simulator', {})}),
+    ]
+    return nodes
+
+
+def outcome(graph, scenario, controller, mode, reading, expected_states=None):
+    """
+    Summarise a GraphResult: fall, metrics (as the offline experiments compute them).
+
+    ``missing_periods`` compares the states received with ``expected_states`` (duration times
+    rate, plus the initial state); stamps cannot tell, since realtime stamps jitter.
+    """
+    t, state = graph.t, graph.state
+    beyond = np.nonzero(np.abs(state[:, 1]) > FALL_LIMIT_RAD)[0] if len(t) else []
+    fell = len(beyond) > 0
+    commands = graph.commands[:len(t)]
+    if fell or len(t) < 2 or len(commands) < 2:
+        metrics = empty_metrics()
+    else:
+        n = min(len(t), len(commands))
+        metrics = paper_metrics(t[:n], state[:n, 0], state[:n, 1], commands[:n])
+    return RunOutcome(
+        scenario=scenario, controller=controller, mode=mode, reading=reading, states=len(t),
+        commands=len(graph.commands),
+        missing_periods=max(expected_states - len(t), 0) if expected_states else 0,
+        fell=fell, fall_time_s=float(t[beyond[0]]) if fell else None, metrics=metrics,
+        exit_codes=graph.exit_codes, graph=graph)
+
+
+def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
+                 reading=READINGS[0], friction=False, extra=None, stream=None, log_dir=None,
+                 domain_id=None):
+    """Run one scenario through the graph; return its RunOutcome."""
+    nodes = graph_nodes(scenario, controller, mode, duration_s, reading, friction, extra)
+    plant = load_parameters(nodes[-1].params_files, 'plant_simulator')
+    duration = duration_s if duration_s is not None else plant.get('duration_s', 10.0)
+    timeout = 60.0 + (duration or 3600.0) * (20.0 if mode == 'lockstep' else 2.0)
+    graph = run_graph(nodes, timeout_s=timeout, stream=stream, log_dir=log_dir,
+                      domain_id=domain_id)
+    rate = plant.get('rate_hz', 1000.0)
+    expected = int(round(duration * rate)) + 1 if duration else None
+    return outcome(graph, scenario, controller, mode, reading, expected)
+
+
+def main(args):
+    """Handle ``furuta-ros run``; return the exit code."""
+    if args.controller not in CONTROLLER_TYPES:
+        raise SystemExit(f'unknown controller {args.controller!r}')
+    result = run_scenario(args.scenario, args.controller, args.mode, args.duration,
+                          args.reading, args.friction, stream=sys.stderr, log_dir=args.out)
+    row = result.row()
+    status = f'FELL at {result.fall_time_s:.3f} s' if result.fell else 'balanced'
+    print(f'{args.scenario} / {args.controller} / {args.mode}: {status}; {result.states} '
+          f'states, {result.commands} commands, {result.missing_periods} missing periods')
+    for key in ('max_e1_5_10_deg', 'max_e1_2_10_deg', 'rms_e1_deg', 'settling_time_s',
+                'peak_u_nm', 'final_q0_deg'):
+        value = row.get(key)
+        print(f'  {key:<18} {"-" if value is None else f"{value:.6g}"}')
+    print(f'  exit codes: {row["exit_codes"]}')
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, 'run.json'), 'w', encoding='utf-8') as handle:
+            json.dump(row, handle, indent=1)
+        graph = result.graph
+        np.savez(os.path.join(args.out, 'states.npz'), stamps_ns=graph.stamps_ns,
+                 state=graph.state, effort=graph.effort, commands=graph.commands)
+        print(f'  wrote {args.out}/run.json, states.npz and the node logs')
+    failed = any(code not in (0, -2) for code in result.exit_codes.values())
+    return 1 if failed else 0

@@ -1,0 +1,98 @@
+"""
+Helpers for tests over a real DDS graph: a private domain per test and an in-test peer node.
+
+Every test leases its own ROS_DOMAIN_ID (DomainLease) and keeps discovery on localhost; only
+processes the test started are ever signalled.
+"""
+
+import itertools
+import os
+import time
+
+from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, Process
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+_DOMAINS = itertools.cycle(range(1, 20))
+LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+def next_domain():
+    """Return the next test domain id: 1..19, clear of the supervisor's own range (20..99)."""
+    return next(_DOMAINS)
+
+
+class Peer:
+    """An rclpy node in the test process, on the test's domain."""
+
+    def __init__(self, domain_id):
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('test_peer', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def collect(self, msg_type, topic, qos=LOSSLESS):
+        """Subscribe and return the list the messages are appended to."""
+        received = []
+        self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
+    def spin_for(self, seconds):
+        """Process callbacks for ``seconds``."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait_until(self, predicate, timeout_s=30.0):
+        """Spin until ``predicate()`` holds; return whether it did."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def call(self, srv_type, name, request, timeout_s=10.0):
+        """Call a service and return its response (None on timeout)."""
+        client = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return None
+        future = client.call_async(request)
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        return future.result()
+
+    def close(self):
+        """Destroy the node and shut its context down."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Graph:
+    """Processes started by one test, on its own domain; stopped (only these) at the end."""
+
+    def __init__(self, domain_id, log_dir):
+        self.domain_id = domain_id
+        self.env = graph_environment(domain_id)
+        self.log_dir = log_dir
+        self.processes = []
+
+    def start(self, name, params_files=(), **params):
+        """Start node ``name`` as ``ros2 run`` would; return its Process."""
+        process = Process(NodeSpec(name, tuple(params_files), params), self.env, self.log_dir)
+        self.processes.append(process)
+        return process
+
+    def stop(self):
+        """Stop every process this test started."""
+        for process in reversed(self.processes):
+            process.stop()
+
+
+def lease(domain_id):
+    """Return a DomainLease for ``domain_id``."""
+    return DomainLease(domain_id)

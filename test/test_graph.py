@@ -1,0 +1,207 @@
+"""The node graph over real DDS: real processes, one private ROS domain per test."""
+
+import math
+import signal
+import time
+
+from builtin_interfaces.msg import Time
+from furuta_ros.core.controllers import load_controller
+from furuta_ros.core.plant import PlantParams
+from furuta_ros.core.simulate import Pulse, Scenario, simulate
+from furuta_ros.tools.run import run_scenario
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .graph_helpers import Graph, lease, next_domain, Peer
+
+DT = 1e-3
+
+
+@pytest.fixture
+def domain():
+    with lease(next_domain()) as held:
+        yield held.domain_id
+
+
+@pytest.fixture
+def run_domain():
+    """A domain for run_scenario, which leases it itself."""
+    return next_domain()
+
+
+@pytest.fixture
+def graph(domain, tmp_path):
+    started = Graph(domain, str(tmp_path))
+    yield started
+    started.stop()
+
+
+@pytest.fixture
+def peer(domain):
+    node = Peer(domain)
+    yield node
+    node.close()
+
+
+def offline(duration_s, disturbances=()):
+    plant = PlantParams.load()
+    controller = load_controller('dual_ann', DT, plant)
+    return simulate(plant, controller, Scenario(duration_s=duration_s,
+                                                disturbances=disturbances))
+
+
+def test_lockstep_through_the_graph_equals_the_offline_simulator(run_domain):
+    run = run_scenario('disturbed', mode='lockstep', duration_s=2.0, domain_id=run_domain,
+                       extra={'disturbance_injector': {'start_s': 0.5}})
+    reference = offline(2.0, (Pulse(0.5, 0.1, 0.5),))
+    assert run.states == len(reference.t) == 2001 and run.missing_periods == 0
+    assert np.max(np.abs(run.graph.state - reference.state)) < 1e-9
+    assert np.max(np.abs(run.graph.commands[:2001] - reference.u)) < 1e-9
+    # The plant echoed the pulse it applied: over the periods 0.5 s .. 0.6 s.
+    applied = run.graph.effort[1:, 1]  # state k carries the torque of period k - 1
+    assert np.array_equal(applied, reference.disturbance[:-1, 1])
+    assert not run.fell and all(code == 0 for code in run.exit_codes.values())
+
+
+def test_realtime_graph_balances_from_30_deg(run_domain):
+    run = run_scenario('nominal', mode='realtime', duration_s=5.0, domain_id=run_domain)
+    assert not run.fell
+    assert run.states >= 4900  # every period published (a few may be in flight at the end)
+    assert abs(run.graph.state[-1, 1]) < math.radians(1.0)
+    assert run.metrics['settling_time_s'] is not None
+
+
+def _stamp(seconds):
+    return Time(sec=int(seconds), nanosec=int(round((seconds % 1) * 1e9)))
+
+
+def _state(stamp_s, names=('arm_joint', 'pendulum_joint'), position=(0.0, 0.2),
+           velocity=(0.0, 0.0)):
+    msg = JointState(name=list(names), position=list(position), velocity=list(velocity))
+    msg.header.stamp = _stamp(stamp_s)
+    return msg
+
+
+def test_controller_rejects_malformed_states_and_keeps_running(graph, peer):
+    controller = graph.start('controller')
+    commands = peer.collect(Float64MultiArray, '/effort_controller/commands')
+    pub = peer.node.create_publisher(JointState, '/joint_states', 10)
+    assert peer.wait_until(lambda: pub.get_subscription_count() > 0)
+    peer.spin_for(0.5)
+    for msg in (_state(1.0),
+                _state(1.001, position=(0.0, math.nan)),
+                _state(1.002, names=('arm_joint',), position=(0.0,), velocity=(0.0,)),
+                _state(1.003, position=(0.0, 0.2, 0.3)),
+                _state(1.004, velocity=(math.inf, 0.0)),
+                _state(0.5),  # stamp going backwards
+                _state(1.0),  # duplicate stamp
+                _state(1.005)):
+        pub.publish(msg)
+        peer.spin_for(0.05)
+    assert peer.wait_until(lambda: len(commands) >= 2, 5.0)
+    peer.spin_for(0.5)
+    assert len(commands) == 2  # the first and the last state only
+    assert all(math.isfinite(c.data[0]) for c in commands)
+    assert controller.poll() is None  # still running
+    log = controller.log()
+    for reason in ('non-finite', 'must name', 'names but', 'not newer'):
+        assert reason in log, reason
+
+
+def test_plant_rejects_bad_commands_and_disturbances(graph, peer):
+    plant = graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0,
+                        initial_positions_rad=[0.0, math.pi])  # hanging: stays finite
+    states = peer.collect(JointState, '/joint_states')
+    commands = peer.node.create_publisher(Float64MultiArray, '/effort_controller/commands', 10)
+    disturbances = peer.node.create_publisher(JointState, '/disturbance', 10)
+    assert peer.wait_until(lambda: len(states) > 100)
+    for data in ([1.0, 2.0], [], [math.nan], [0.3]):
+        commands.publish(Float64MultiArray(data=data))
+        peer.spin_for(0.05)
+    bad = JointState(name=['elbow'], effort=[1.0])
+    disturbances.publish(bad)
+    peer.spin_for(0.3)
+    efforts = np.array([s.effort[0] for s in states])
+    assert np.all(np.isfinite(efforts)) and efforts[-1] == pytest.approx(0.3)
+    assert plant.poll() is None
+    log = plant.log()
+    assert 'one torque' in log and 'non-finite' in log and 'unknown joint' in log
+
+
+def test_killing_the_controller_zeroes_the_torque_within_the_watchdog(graph, peer):
+    timeout_s = 0.05
+    graph.start('controller', ('controller.yaml',))
+    plant = graph.start('plant_simulator', ('plant_simulator.yaml',), wait_for_subscribers=2,
+                        command_timeout_s=timeout_s)
+    states = peer.collect(JointState, '/joint_states')
+    assert peer.wait_until(lambda: len(states) > 1500, 30.0)
+    victim = graph.processes[0]
+    victim.popen.send_signal(signal.SIGKILL)
+    killed_ns = peer.node.get_clock().now().nanoseconds
+    peer.spin_for(0.5)
+    stamps = np.array([s.header.stamp.sec * 10 ** 9 + s.header.stamp.nanosec for s in states])
+    arm = np.array([s.effort[0] for s in states])
+    assert np.any(arm[stamps < killed_ns] != 0.0)  # it was being controlled
+    late = stamps > killed_ns + int((timeout_s + 0.05) * 1e9)  # watchdog + scheduling slack
+    assert np.count_nonzero(late) > 100 and np.all(arm[late] == 0.0)
+    assert plant.poll() is None and 'no fresh command' in plant.log()
+
+
+def _start_and_wait(process, seconds=60.0):
+    deadline = time.monotonic() + seconds
+    while process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return process.poll()
+
+
+@pytest.mark.parametrize('node,params,message', [
+    ('controller', {'dual_ann.lambda': -1.0}, 'lambda'),
+    ('controller', {'dual_ann.lamda': 3.0}, 'unknown parameters'),
+    ('controller', {'controller_type': 'pid'}, 'pid'),
+    ('plant_simulator', {'mode': 'fast'}, 'mode'),
+    ('plant_simulator', {'plant.pendulum_mass_kg': 0.0}, 'pendulum_mass_kg'),
+    ('disturbance_injector', {'kind': 'sawtooth'}, 'kind'),
+])
+def test_invalid_parameters_stop_the_node_with_a_clear_error(graph, node, params, message):
+    process = graph.start(node, **params)
+    assert _start_and_wait(process) == 2
+    log = process.log()
+    assert 'invalid parameters' in log and message in log
+
+
+def _set(peer, name, value):
+    kind = ParameterType.PARAMETER_INTEGER if isinstance(value, int) else (
+        ParameterType.PARAMETER_DOUBLE)
+    field = 'integer_value' if isinstance(value, int) else 'double_value'
+    parameter = Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))
+    response = peer.call(SetParameters, '/controller/set_parameters',
+                         SetParameters.Request(parameters=[parameter]))
+    return response.results[0]
+
+
+def test_gains_change_at_runtime_and_bad_values_are_refused(graph, peer):
+    graph.start('controller')
+    assert _set(peer, 'dual_ann.kv', 2.0).successful
+    refused = _set(peer, 'dual_ann.kv', -1.0)
+    assert not refused.successful and 'kv' in refused.reason
+    assert not _set(peer, 'dual_ann.hidden_neurons', 3).successful  # a size: read-only
+    assert not _set(peer, 'max_torque_nm', 0.0).successful
+    reset = peer.call(Trigger, '/controller/reset', Trigger.Request())
+    assert reset is not None and reset.success
+
+
+def test_plant_reset_service_returns_to_the_initial_state(graph, peer):
+    graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0)
+    states = peer.collect(JointState, '/joint_states')
+    assert peer.wait_until(lambda: len(states) > 300)  # falling with zero torque
+    assert abs(states[-1].position[1]) > math.radians(31.0)
+    assert peer.call(Trigger, '/plant_simulator/reset', Trigger.Request()).success
+    count = len(states)
+    peer.spin_for(0.05)
+    after = [s.position[1] for s in states[count:]]
+    assert min(abs(a - math.radians(30.0)) for a in after) < math.radians(0.5)
