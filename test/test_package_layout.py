@@ -1,0 +1,94 @@
+"""The package as a ROS 2 install sees it: colcon build, ros2 run layout, ament index, launch."""
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EXECUTABLES = ('plant_simulator', 'controller', 'disturbance_injector', 'furuta-ros')
+
+
+def _colcon():
+    found = shutil.which('colcon') or os.path.join(os.path.dirname(sys.executable), 'colcon')
+    return found if os.path.exists(found) else None
+
+
+@pytest.fixture(scope='module')
+def install(tmp_path_factory):
+    colcon = _colcon()
+    assert colcon, 'colcon is a test dependency (requirements-test.txt)'
+    work = tmp_path_factory.mktemp('colcon')
+    source = work / 'src' / 'furuta_ros'
+    ignore = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', 'out',
+                                    '__pycache__', '*.egg-info')
+    shutil.copytree(ROOT, source, ignore=ignore)
+    out = subprocess.run([colcon, 'build', '--base-paths', str(work / 'src'), '--build-base',
+                          str(work / 'build'), '--install-base', str(work / 'install')],
+                         cwd=work, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return work / 'install' / 'furuta_ros'
+
+
+def test_colcon_installs_what_ros2_run_and_ros2_launch_need(install):
+    for name in EXECUTABLES:
+        assert os.access(install / 'lib' / 'furuta_ros' / name, os.X_OK), name
+    assert (install / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+            'furuta_ros').is_file()
+    share = install / 'share' / 'furuta_ros'
+    assert (share / 'package.xml').is_file()
+    assert (share / 'launch' / 'sim.launch.py').is_file()
+    for name in ('controller.yaml', 'plant_pendulum_length.yaml', 'scenario_nominal.yaml'):
+        assert (share / 'config' / name).is_file()
+
+
+def _installed_env(install):
+    site = next((install / 'lib').glob('python3*/site-packages'))
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(install), PYTHONPATH=str(site),
+               ROS_DOMAIN_ID='7', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    return env
+
+
+def test_ament_index_finds_the_package_and_its_config(install):
+    code = ('from ament_index_python.packages import get_package_share_directory as g;'
+            'from furuta_ros.core.params import config_dir;'
+            'import furuta_ros; print(g("furuta_ros")); print(config_dir());'
+            'print(furuta_ros.__file__)')
+    out = subprocess.run([sys.executable, '-c', code], env=_installed_env(install),
+                         capture_output=True, text=True, timeout=60, cwd='/')
+    assert out.returncode == 0, out.stderr
+    share, config, module = out.stdout.split()
+    assert share == str(install / 'share' / 'furuta_ros')
+    assert config == str(install / 'share' / 'furuta_ros' / 'config')
+    assert module.startswith(str(install))
+
+
+def test_installed_executable_runs_from_lib(install):
+    """The installed controller starts and validates its parameters (exit 2, clear error)."""
+    exe = install / 'lib' / 'furuta_ros' / 'controller'
+    out = subprocess.run([str(exe), '--ros-args', '-p', 'controller_type:=pid'],
+                         env=_installed_env(install), capture_output=True, text=True,
+                         timeout=60, cwd='/')
+    assert out.returncode == 2 and 'pid' in out.stdout + out.stderr
+
+
+def test_launch_file_declares_its_arguments_and_nodes():
+    """ros2 launch is not installable here: check the file's structure against the docs."""
+    path = os.path.join(ROOT, 'launch', 'sim.launch.py')
+    with open(path, encoding='utf-8') as handle:
+        tree = ast.parse(handle.read(), path)
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    names = {c.func.id for c in calls if isinstance(c.func, ast.Name)}
+    assert {'DeclareLaunchArgument', 'Node', 'LaunchDescription', 'ExecuteProcess'} <= names
+    declared = {c.args[0].value for c in calls
+                if isinstance(c.func, ast.Name) and c.func.id == 'DeclareLaunchArgument'}
+    assert declared == {'controller_type', 'mode', 'scenario', 'reading', 'params_file',
+                        'record', 'bag'}
+    executables = {kw.value.value for c in calls if isinstance(c.func, ast.Name)
+                   and c.func.id == 'Node' for kw in c.keywords if kw.arg == 'executable'}
+    assert executables == {'controller', 'disturbance_injector', 'plant_simulator'}
+    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
+               for n in tree.body)
