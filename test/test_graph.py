@@ -30,7 +30,7 @@ def domain():
 
 @pytest.fixture
 def run_domain():
-    """A domain for run_scenario, which leases it itself."""
+    """Return a domain for run_scenario, which leases it itself."""
     return next_domain()
 
 
