@@ -15,7 +15,7 @@ $(STAMP): requirements.txt requirements-test.txt setup.py
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/furuta-ros experiment paper --out $(OUT)/paper
+	$(VENV)/bin/furuta-ros experiment paper --graph lockstep realtime --out $(OUT)/paper
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

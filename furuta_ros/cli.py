@@ -14,7 +14,8 @@ def _experiment(args):
     unknown = sorted(set(readings) - set(READINGS))
     if unknown:
         raise SystemExit(f'unknown readings {unknown}; choose from {list(READINGS)}')
-    run_paper(args.out, readings=readings, figures=not args.no_figures)
+    run_paper(args.out, readings=readings, figures=not args.no_figures,
+              graph_modes=tuple(args.graph or ()))
     return 0
 
 
@@ -40,6 +41,9 @@ def build_parser():
                             help=f'readings of Table 1, the first one is compared with the '
                                  f'paper (default: {" ".join(READINGS)})')
     experiment.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    experiment.add_argument('--graph', nargs='+', choices=['lockstep', 'realtime'],
+                            help='also run Tables 2 and 3 through the ROS 2 node graph in '
+                                 'these modes and compare them with the offline runs')
     experiment.set_defaults(handler=_experiment)
 
     run = commands.add_parser(

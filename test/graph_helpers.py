@@ -69,7 +69,9 @@ class Peer:
         """Destroy the node and shut its context down."""
         self.executor.remove_node(self.node)
         self.node.destroy_node()
+        self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+        self.context.destroy()
 
 
 class Graph:

@@ -123,14 +123,15 @@ def test_plant_rejects_bad_commands_and_disturbances(graph, peer):
     for data in ([1.0, 2.0], [], [math.nan], [0.3]):
         commands.publish(Float64MultiArray(data=data))
         peer.spin_for(0.05)
-    bad = JointState(name=['elbow'], effort=[1.0])
-    disturbances.publish(bad)
+    disturbances.publish(JointState(name=['elbow'], effort=[1.0]))
+    disturbances.publish(JointState(name=['pendulum_joint'], effort=[0.0]))  # stamp 0: late
     peer.spin_for(0.3)
     efforts = np.array([s.effort[0] for s in states])
     assert np.all(np.isfinite(efforts)) and efforts[-1] == pytest.approx(0.3)
     assert plant.poll() is None
     log = plant.log()
     assert 'one torque' in log and 'non-finite' in log and 'unknown joint' in log
+    assert 'late by' in log
 
 
 def test_killing_the_controller_zeroes_the_torque_within_the_watchdog(graph, peer):

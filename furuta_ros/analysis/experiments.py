@@ -153,10 +153,59 @@ def decay_rate(t, q1, t_start=2.0, t_end=10.0):
     return float(-slope)
 
 
-def run_paper(out_dir, readings=READINGS, figures=True, stream=sys.stdout):
+GRAPH_SCENARIOS = (('table2', 'nominal'), ('table3', 'disturbed'))
+
+
+def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + EXTRA_CONTROLLERS):
+    """
+    Run Tables 2 and 3 of ``reading`` through the ROS 2 graph (one process per node).
+
+    :param modes: ``lockstep`` and/or ``realtime``.
+    :return: rows (``table`` = graph_<mode>, the offline schema plus the graph's own fields).
+    """
+    from ..tools.run import run_scenario
+    rows = []
+    jobs = [(mode, table, scenario, controller) for mode in modes
+            for table, scenario in GRAPH_SCENARIOS for controller in controllers]
+    for index, (mode, table, scenario, controller) in enumerate(jobs, 1):
+        tic = time.perf_counter()
+        log_dir = os.path.join(out_dir, 'graph_logs', f'{mode}_{scenario}_{controller}')
+        run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir)
+        row = {'table': f'graph_{mode}', 'of_table': table, 'scenario': scenario,
+               'reading': reading, 'controller': controller, 'hidden_neurons': None,
+               'init': None, 'friction': False, **run.metrics, 'fell': run.fell,
+               'fall_time_s': run.fall_time_s, 'states': run.states, 'commands': run.commands,
+               'missing_periods': run.missing_periods,
+               'exit_codes': {k: int(v) for k, v in run.exit_codes.items()},
+               'max_deviation_from_offline_rad': _deviation(run, table, controller, reading),
+               'served_fraction': run.plant_summary.get('served_fraction'),
+               'latency_p50_s': run.plant_summary.get('latency_p50_s'),
+               'loop_rate_hz': run.plant_summary.get('rate_hz')}
+        rows.append(row)
+        outcome = f'fell at {row["fall_time_s"]:.3f} s' if row['fell'] else (
+            f'rms {row["rms_e1_deg"]:.3f} deg')
+        stream.write(f'[graph {index:2d}/{len(jobs)}] {mode} {scenario} {reading} '
+                     f'{controller:<10} {outcome:<20} {time.perf_counter() - tic:5.1f} s\n')
+        stream.flush()
+    return rows
+
+
+def _deviation(run, table, controller, reading):
+    """Return max |q(graph) - q(offline)| over the samples both have, rad."""
+    scenario = NOMINAL if table == 'table2' else DISTURBED
+    _, offline = execute(RunSpec(table, scenario, reading, controller))
+    n = min(len(offline.t), len(run.graph.t))
+    if n == 0:
+        return None
+    return float(np.max(np.abs(run.graph.state[:n, :2] - offline.state[:n, :2])))
+
+
+def run_paper(out_dir, readings=READINGS, figures=True, stream=sys.stdout, graph_modes=()):
     """
     Run the experiment matrix; write report.md, results.json and figures into ``out_dir``.
 
+    :param graph_modes: also run Tables 2 and 3 of the first reading through the ROS 2 graph
+        in these modes (``lockstep``, ``realtime``) and compare with the offline runs.
     :return: the list of result rows.
     """
     os.makedirs(out_dir, exist_ok=True)
@@ -174,6 +223,8 @@ def run_paper(out_dir, readings=READINGS, figures=True, stream=sys.stdout):
         stream.write(f'[{index:3d}/{len(specs)}] {spec.label():<55} {outcome:<20} '
                      f'{time.perf_counter() - tic:5.2f} s\n')
         stream.flush()
+    if graph_modes:
+        rows += graph_runs(readings[0], graph_modes, out_dir, stream)
     with open(os.path.join(out_dir, 'results.json'), 'w', encoding='utf-8') as handle:
         json.dump(rows, handle, indent=1, allow_nan=False)
     figure_files = []
@@ -182,7 +233,7 @@ def run_paper(out_dir, readings=READINGS, figures=True, stream=sys.stdout):
         figure_files = paper_figures(kept, out_dir)
     from .report import write_report
     write_report(rows, kept, readings, figure_files, os.path.join(out_dir, 'report.md'))
-    stream.write(f'{len(specs)} runs in {time.perf_counter() - started:.1f} s; wrote '
+    stream.write(f'{len(rows)} runs in {time.perf_counter() - started:.1f} s; wrote '
                  f'{out_dir}/report.md, results.json and {len(figure_files)} figures\n')
     return rows
 

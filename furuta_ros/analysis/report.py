@@ -307,6 +307,34 @@ def _evidence(rows, kept, readings):
     return '\n\n'.join(paragraphs)
 
 
+def _graph_section(rows):
+    graph = [row for row in rows if row['table'].startswith('graph_')]
+    if not graph:
+        return ''
+    lines = ['## Through the ROS 2 graph', '',
+             'Tables 2 and 3 again, each run as three processes (plant_simulator, controller, '
+             'disturbance_injector) over DDS, collected by the `furuta-ros run` supervisor. '
+             '"deviation" is the largest |q(graph) - q(offline)| over the run. In lockstep the '
+             'graph computes what the offline simulator computes; in realtime a command that '
+             'misses its 1 ms tick is applied one period late (zero-order hold), so the runs '
+             'differ by the timing of this machine.', '',
+             '| mode | scenario | controller | RMS e1 graph (deg) | RMS e1 offline (deg) | '
+             'deviation (rad) | states / commands | served in time | loop rate (Hz) |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for row in graph:
+        offline = select(rows, table=row['of_table'], reading=row['reading'],
+                         controller=row['controller'])
+        served = row.get('served_fraction')
+        rate = row.get('loop_rate_hz')
+        lines.append(
+            f'| {row["table"][6:]} | {row["scenario"]} | {NAMES[row["controller"]]} | '
+            f'{_cell([row], "rms_e1_deg")} | {_cell(offline, "rms_e1_deg")} | '
+            f'{fmt(row["max_deviation_from_offline_rad"])} | {row["states"]} / '
+            f'{row["commands"]} | {"-" if served is None else f"{100 * served:.1f} %"} | '
+            f'{"-" if rate is None else f"{rate:.0f}"} |')
+    return '\n'.join(lines) + '\n\n'
+
+
 def write_report(rows, kept, readings, figure_files, path):
     """Write the Markdown report to ``path``."""
     reading = readings[0]
@@ -347,7 +375,7 @@ Tables 2-4; "ours" are this run's. Nothing was tuned to approach the paper's num
 
 {_other_readings(rows, readings)}
 
-## Why our numbers differ from the paper's
+{_graph_section(rows)}## Why our numbers differ from the paper's
 
 {_evidence(rows, kept, readings)}
 

@@ -105,6 +105,7 @@ class PlantSimulator(Node):
         self.executor_kind = values['executor']
         self._watchdog_tripped = False
         self._warnings = ThrottledWarnings(self.get_logger())
+        self._last_step_ns = None  # start of the newest period integrated, plant time
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.STATE_PUBLISHER)
         self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
@@ -178,6 +179,10 @@ class PlantSimulator(Node):
             self._warnings.warn(f'disturbance rejected: {error}')
             return
         time_ns = ns_from_stamp(msg.header.stamp)
+        if self._last_step_ns is not None and time_ns < self._last_step_ns:
+            # Applied from now on; in lockstep the run is no longer the offline one.
+            self._warnings.warn(f'disturbance event late by '
+                                f'{(self._last_step_ns - time_ns) * 1e-9:.3f} s')
         for joint, torque in torques.items():
             self.schedule.add(disturbance.Event(time_ns, joint, torque))
 
@@ -236,6 +241,7 @@ class PlantSimulator(Node):
         self.state_pub.publish(msg)
 
     def _step(self, tau_arm, time_ns):
+        self._last_step_ns = time_ns
         d_arm, d_pendulum = self.schedule.torques(time_ns)
         if self._reset_requested:
             self._reset_requested = False

@@ -226,9 +226,13 @@ class _Collector:
         return self.node.count_subscribers(topic)
 
     def close(self):
+        # All of it, down to the DDS participant: one left behind stays matched on a domain
+        # the next run reuses, and its unread subscriptions throttle that run's publishers.
         self.executor.remove_node(self.node)
         self.node.destroy_node()
+        self.executor.shutdown()
         self.rclpy.try_shutdown(context=self.context)
+        self.context.destroy()
 
 
 def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None, collect=True):

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import json
 import math
 import os
+import re
 import sys
 
 import numpy as np
@@ -46,6 +47,7 @@ class RunOutcome:
     fall_time_s: float
     metrics: dict
     exit_codes: dict
+    plant_summary: dict = None
     graph: object = None
 
     def row(self):
@@ -54,7 +56,7 @@ class RunOutcome:
                 'reading': self.reading, 'states': self.states, 'commands': self.commands,
                 'missing_periods': self.missing_periods, 'fell': self.fell,
                 'fall_time_s': self.fall_time_s, **self.metrics,
-                'exit_codes': self.exit_codes}
+                'exit_codes': self.exit_codes, 'plant_summary': self.plant_summary}
 
 
 def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=None,
@@ -78,8 +80,11 @@ def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=Non
     nodes = [
         NodeSpec('controller', plant_files + ('controller.yaml', scenario_path),
                  {'controller_type': controller, **extra.get('controller', {})}),
+        # In lockstep the simulation can outrun the wall clock many times over: publish the
+        # events 5 s of sim time ahead so a busy machine cannot make one arrive late.
         NodeSpec('disturbance_injector', ('disturbance_injector.yaml', scenario_path),
-                 {'use_sim_time': lockstep, **extra.get('disturbance_injector', {})}),
+                 {'use_sim_time': lockstep, **({'lookahead_s': 5.0} if lockstep else {}),
+                  **extra.get('disturbance_injector', {})}),
         NodeSpec('plant_simulator', plant_files + ('plant_simulator.yaml', scenario_path),
                  {**plant_params, **extra.get('plant_simulator', {})}),
     ]
@@ -107,7 +112,15 @@ def outcome(graph, scenario, controller, mode, reading, expected_states=None):
         commands=len(graph.commands),
         missing_periods=max(expected_states - len(t), 0) if expected_states else 0,
         fell=fell, fall_time_s=float(t[beyond[0]]) if fell else None, metrics=metrics,
-        exit_codes=graph.exit_codes, graph=graph)
+        exit_codes=graph.exit_codes, plant_summary=plant_summary(graph.logs), graph=graph)
+
+
+def plant_summary(logs):
+    """Return the plant's run summary (its 'done:' log line) as a dict of floats."""
+    lines = [line for line in logs.get('plant_simulator', '').splitlines() if 'done:' in line]
+    if not lines:
+        return {}
+    return {k: float(v) for k, v in re.findall(r'(\w+)=([-+.\deE]+|inf|nan)', lines[-1])}
 
 
 def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
