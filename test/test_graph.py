@@ -206,3 +206,17 @@ def test_plant_reset_service_returns_to_the_initial_state(graph, peer):
     peer.spin_for(0.05)
     after = [s.position[1] for s in states[count:]]
     assert min(abs(a - math.radians(30.0)) for a in after) < math.radians(0.5)
+
+
+def test_nodes_started_without_arguments_run_the_default_scenario(graph, peer):
+    """As `ros2 run` starts them: default reading, q1 = 30 deg, dual_ann, realtime."""
+    graph.start('controller')
+    graph.start('disturbance_injector')
+    graph.start('plant_simulator')
+    states = peer.collect(JointState, '/joint_states')
+    assert peer.wait_until(lambda: len(states) > 3000, 60.0)
+    first = states[0]
+    assert list(first.name) == ['arm_joint', 'pendulum_joint']
+    assert first.position[1] == pytest.approx(math.radians(30.0), abs=1e-3)
+    assert abs(states[-1].position[1]) < math.radians(2.0)  # caught and balanced
+    assert all(process.poll() is None for process in graph.processes)

@@ -167,13 +167,6 @@ class GraphResult:
         return (self.stamps_ns - self.stamps_ns[0]) * 1e-9 if len(self.stamps_ns) else (
             np.zeros(0))
 
-    def missing_periods(self, period_ns):
-        """Return how many periods have no state (gaps in the stamps)."""
-        if len(self.stamps_ns) < 2:
-            return 0
-        gaps = np.diff(self.stamps_ns)
-        return int(np.sum(np.maximum(np.round(gaps / period_ns) - 1, 0)))
-
 
 class _Collector:
     """The supervisor's rclpy side: collects /joint_states and commands of the run."""

@@ -161,5 +161,7 @@ def main(args):
         np.savez(os.path.join(args.out, 'states.npz'), stamps_ns=graph.stamps_ns,
                  state=graph.state, effort=graph.effort, commands=graph.commands)
         print(f'  wrote {args.out}/run.json, states.npz and the node logs')
+    if result.graph.interrupted:
+        return 130
     failed = any(code not in (0, -2) for code in result.exit_codes.values())
     return 1 if failed else 0
