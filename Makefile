@@ -6,7 +6,7 @@ OUT ?= out
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench bench-graph lint clean
 
 $(STAMP): requirements.txt requirements-test.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/bench_sim.py
+
+bench-graph: $(STAMP)
+	$(PY) bench/bench_graph.py --seconds 10 --steps 5000
 
 lint: $(STAMP)
 	$(PY) -m flake8 furuta_ros test bench setup.py

@@ -7,7 +7,7 @@ from ament_pep257.main import main as pep257_main
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PATHS = [os.path.join(ROOT, p) for p in ('furuta_ros', 'test', 'bench', 'setup.py')]
+PATHS = [os.path.join(ROOT, p) for p in ('furuta_ros', 'test', 'bench', 'launch', 'setup.py')]
 
 
 @pytest.mark.flake8
