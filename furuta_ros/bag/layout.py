@@ -1,0 +1,88 @@
+"""
+The rosbag2 bag directory in Jazzy's MCAP layout: the ``.mcap`` file and ``metadata.yaml``.
+
+Read from rosbag2's source (rosbag2_storage_mcap/src/mcap_storage.cpp, rosbag2_storage qos.cpp
+and yaml.hpp): header profile ``ros2``; one schema per type, encoding ``ros2msg``; channels with
+message encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML of the offered profiles,
+policies as strings since metadata version 9) and ``topic_type_hash``; a Metadata record named
+``rosbag2`` whose ``serialized_metadata`` is the bag metadata as YAML; ``metadata.yaml`` with the
+same content under ``rosbag2_bagfile_information``, version 9.
+"""
+
+import yaml
+
+METADATA_VERSION = 9
+STORAGE_ID = 'mcap'
+ROS_DISTRO = 'jazzy'
+SCHEMA_ENCODING = 'ros2msg'
+MESSAGE_ENCODING = 'cdr'
+PROFILE = 'ros2'
+DURATION_INFINITE = {'sec': 9223372036, 'nsec': 854775807}
+HISTORY = ('system_default', 'keep_last', 'keep_all', 'unknown')
+RELIABILITY = ('system_default', 'reliable', 'best_effort', 'unknown', 'best_available')
+DURABILITY = ('system_default', 'transient_local', 'volatile', 'unknown', 'best_available')
+LIVELINESS = ('system_default', 'automatic', None, 'manual_by_topic', 'unknown',
+              'best_available')
+
+
+def qos_profile(history='keep_last', depth=10, reliability='reliable', durability='volatile',
+                deadline=None, lifespan=None, liveliness='automatic',
+                liveliness_lease_duration=None, avoid_ros_namespace_conventions=False):
+    """Return one offered QoS profile as rosbag2 (metadata version 9) serialises it."""
+    for value, allowed in ((history, HISTORY), (reliability, RELIABILITY),
+                           (durability, DURABILITY), (liveliness, LIVELINESS)):
+        if value not in allowed:
+            raise ValueError(f'QoS policy {value!r} not one of {[a for a in allowed if a]}')
+    return {'history': history, 'depth': int(depth), 'reliability': reliability,
+            'durability': durability, 'deadline': dict(deadline or DURATION_INFINITE),
+            'lifespan': dict(lifespan or DURATION_INFINITE), 'liveliness': liveliness,
+            'liveliness_lease_duration': dict(liveliness_lease_duration or DURATION_INFINITE),
+            'avoid_ros_namespace_conventions': bool(avoid_ros_namespace_conventions)}
+
+
+def dump_qos_profiles(profiles):
+    """Return the ``offered_qos_profiles`` string of a channel (a YAML sequence)."""
+    return yaml.safe_dump(list(profiles), sort_keys=False, default_flow_style=False) if (
+        profiles) else ''
+
+
+def bag_metadata(relative_file, topics, start_ns, end_ns):
+    """
+    Return the bag metadata (the dict under ``rosbag2_bagfile_information``).
+
+    :param topics: list of dicts with name, type, offered_qos_profiles (list), type_hash and
+        message_count.
+    """
+    count = sum(t['message_count'] for t in topics)
+    duration = max(end_ns - start_ns, 0) if count else 0
+    start = start_ns if count else 0
+    return {
+        'version': METADATA_VERSION,
+        'storage_identifier': STORAGE_ID,
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': count,
+        'topics_with_message_count': [{
+            'topic_metadata': {
+                'name': t['name'], 'type': t['type'],
+                'serialization_format': MESSAGE_ENCODING,
+                'offered_qos_profiles': list(t['offered_qos_profiles']),
+                'type_description_hash': t['type_hash'],
+            },
+            'message_count': t['message_count'],
+        } for t in topics],
+        'compression_format': '',
+        'compression_mode': '',
+        'relative_file_paths': [relative_file],
+        'files': [{'path': relative_file,
+                   'starting_time': {'nanoseconds_since_epoch': start},
+                   'duration': {'nanoseconds': duration}, 'message_count': count}],
+        'custom_data': {},
+        'ros_distro': ROS_DISTRO,
+    }
+
+
+def dump_metadata(metadata):
+    """Return metadata.yaml's text."""
+    return yaml.safe_dump({'rosbag2_bagfile_information': metadata}, sort_keys=False,
+                          default_flow_style=False)

@@ -1,0 +1,132 @@
+"""
+Writing a rosbag2-layout MCAP bag from serialized CDR messages, on the caller's thread or not.
+
+``BagWriter`` is the plain writer; ``QueuedBagWriter`` puts it on its own thread behind a queue,
+because closing a chunk stalls for milliseconds and a 1 kHz receive path must not.
+"""
+
+import os
+import queue
+import threading
+
+from mcap.writer import CompressionType, IndexType, Writer
+
+from . import layout
+from .definitions import full_text
+
+LIBRARY = 'furuta_ros-0.1.0 (mcap-python)'
+CHUNK_SIZE = 768 * 1024  # rosbag2_storage_mcap's default writer options
+
+
+class BagWriter:
+    """
+    A bag directory ``bag_dir`` holding ``<name>_0.mcap`` and, once closed, ``metadata.yaml``.
+
+    :param bag_dir: created; it must not exist yet (rosbag2 refuses to overwrite a bag too).
+    """
+
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE):
+        if os.path.exists(bag_dir):
+            raise FileExistsError(f'bag {bag_dir} exists already')
+        os.makedirs(bag_dir)
+        self.bag_dir = bag_dir
+        self.relative_file = os.path.basename(os.path.normpath(bag_dir)) + '_0.mcap'
+        self.path = os.path.join(bag_dir, self.relative_file)
+        self._stream = open(self.path, 'wb')
+        self._writer = Writer(self._stream, chunk_size=chunk_size,
+                              compression=CompressionType.NONE, index_types=IndexType.ALL,
+                              use_chunking=True, use_statistics=True, use_summary_offsets=True)
+        self._writer.start(profile=layout.PROFILE, library=LIBRARY)
+        self._schemas, self._channels, self.topics = {}, {}, {}
+        self._sequence = {}
+        self.start_ns, self.end_ns = None, None
+        self.closed = False
+
+    def add_topic(self, topic, type_name, qos_profiles=(), type_hash='', definition=None):
+        """Register a topic (a channel, and its type's schema once); idempotent per topic."""
+        if topic in self._channels:
+            return self._channels[topic]
+        if type_name not in self._schemas:
+            text = definition if definition is not None else full_text(type_name)
+            self._schemas[type_name] = self._writer.register_schema(
+                type_name, layout.SCHEMA_ENCODING, text.encode('utf-8'))
+        metadata = {'offered_qos_profiles': layout.dump_qos_profiles(qos_profiles),
+                    'topic_type_hash': type_hash}
+        channel = self._writer.register_channel(topic, layout.MESSAGE_ENCODING,
+                                                self._schemas[type_name], metadata)
+        self._channels[topic] = channel
+        self._sequence[topic] = 0
+        self.topics[topic] = {'name': topic, 'type': type_name,
+                              'offered_qos_profiles': list(qos_profiles),
+                              'type_hash': type_hash, 'message_count': 0}
+        return channel
+
+    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+        """Write one serialized message; log time = receive time (rosbag2's recv_timestamp)."""
+        self._sequence[topic] += 1
+        self._writer.add_message(self._channels[topic], log_time_ns, bytes(data),
+                                 publish_time_ns if publish_time_ns is not None else log_time_ns,
+                                 self._sequence[topic])
+        self.topics[topic]['message_count'] += 1
+        if self.start_ns is None or log_time_ns < self.start_ns:
+            self.start_ns = log_time_ns
+        if self.end_ns is None or log_time_ns > self.end_ns:
+            self.end_ns = log_time_ns
+
+    def metadata(self):
+        """Return the bag metadata as it stands."""
+        return layout.bag_metadata(self.relative_file, list(self.topics.values()),
+                                   self.start_ns or 0, self.end_ns or 0)
+
+    def close(self):
+        """Write the rosbag2 Metadata record, the summary, and metadata.yaml."""
+        if self.closed:
+            return
+        self.closed = True
+        metadata = self.metadata()
+        serialized = layout.dump_metadata(metadata)
+        self._writer.add_metadata('rosbag2', {'serialized_metadata': serialized})
+        self._writer.finish()
+        self._stream.close()
+        with open(os.path.join(self.bag_dir, 'metadata.yaml'), 'w', encoding='utf-8') as handle:
+            handle.write(serialized)
+
+
+class QueuedBagWriter:
+    """A BagWriter on its own thread: ``add_topic`` and ``write`` only enqueue."""
+
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE):
+        self.bag = BagWriter(bag_dir, chunk_size)
+        self._queue = queue.SimpleQueue()
+        self.error = None
+        self._thread = threading.Thread(target=self._drain, name='bag_writer', daemon=True)
+        self._thread.start()
+
+    def add_topic(self, *args, **kwargs):
+        """Queue a topic registration (before its messages)."""
+        self._queue.put(('topic', args, kwargs))
+
+    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+        """Queue one message."""
+        self._queue.put(('message', (topic, data, log_time_ns, publish_time_ns), None))
+
+    def _drain(self):
+        while True:
+            kind, args, kwargs = self._queue.get()
+            if kind == 'close':
+                return
+            try:
+                if kind == 'topic':
+                    self.bag.add_topic(*args, **kwargs)
+                else:
+                    self.bag.write(*args)
+            except Exception as error:  # noqa: B902 - kept and raised by close()
+                self.error = self.error or error
+
+    def close(self):
+        """Write what is queued, then close the bag; raise the first write error, if any."""
+        self._queue.put(('close', None, None))
+        self._thread.join()
+        self.bag.close()
+        if self.error is not None:
+            raise self.error

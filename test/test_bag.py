@@ -1,0 +1,161 @@
+"""Bags in rosbag2's MCAP layout: round trips, an independent reader and writer, bad bags."""
+
+import os
+
+from furuta_ros.bag import layout
+from furuta_ros.bag.definitions import dependencies, full_text
+from furuta_ros.bag.reader import BagError, BagReader
+from furuta_ros.bag.writer import BagWriter, QueuedBagWriter
+from mcap.reader import make_reader
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+import yaml
+
+QOS = [layout.qos_profile(depth=2000)]
+HASH = 'RIHS01_' + '0' * 64
+
+
+def _state(k):
+    msg = JointState(name=['arm_joint', 'pendulum_joint'], position=[0.001 * k, 0.5],
+                     velocity=[1.0, -1.0 * k], effort=[0.1, 0.0])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    return msg
+
+
+def _write(bag_dir, count=2500, writer_class=BagWriter):
+    writer = writer_class(str(bag_dir))
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', QOS, HASH)
+    writer.add_topic('/effort_controller/commands', 'std_msgs/msg/Float64MultiArray', QOS, HASH)
+    for k in range(count):
+        writer.write('/joint_states', serialize_message(_state(k)), 10 ** 9 + k * 10 ** 6,
+                     10 ** 9 + k * 10 ** 6 - 5)
+        writer.write('/effort_controller/commands',
+                     serialize_message(Float64MultiArray(data=[0.01 * k])),
+                     10 ** 9 + k * 10 ** 6 + 300)
+    writer.close()
+    return writer
+
+
+def test_schema_text_is_rosbag2s_concatenation():
+    text = full_text('sensor_msgs/msg/JointState')
+    parts = text.split('=' * 80 + '\n')
+    assert parts[0].rstrip('\n').endswith('float64[] effort')
+    assert parts[1].startswith('MSG: std_msgs/Header\n')
+    assert parts[2].startswith('MSG: builtin_interfaces/Time\n')
+    assert len(parts) == 3  # each dependency once
+    assert dependencies('Header header\nfoo_msgs/Bar[3] bars\nuint8 X=1\n# std_msgs/Y y\n',
+                        'std_msgs') == ['foo_msgs/Bar', 'std_msgs/Header']
+
+
+@pytest.mark.parametrize('writer_class', [BagWriter, QueuedBagWriter])
+def test_round_trip_through_our_reader(tmp_path, writer_class):
+    bag = tmp_path / 'run'
+    _write(bag, writer_class=writer_class)
+    with BagReader(str(bag)) as reader:
+        assert reader.header.profile == 'ros2'
+        assert reader.topics == {'/joint_states': ('sensor_msgs/msg/JointState', 2500),
+                                 '/effort_controller/commands':
+                                     ('std_msgs/msg/Float64MultiArray', 2500)}
+        states = list(reader.messages(['/joint_states']))
+        assert len(states) == 2500
+        again = deserialize_message(states[1234].data, JointState)
+        assert list(again.position) == [1.234, 0.5] and again.header.stamp.nanosec == 234000000
+        assert states[7].log_time_ns == 10 ** 9 + 7 * 10 ** 6
+        assert states[7].publish_time_ns == states[7].log_time_ns - 5
+        record = yaml.safe_load(reader.metadata_records()['rosbag2']['serialized_metadata'])
+        assert record['rosbag2_bagfile_information']['message_count'] == 5000
+        channel = next(c for c in reader.channels().values() if c.topic == '/joint_states')
+        assert channel.message_encoding == 'cdr'
+        assert yaml.safe_load(channel.metadata['offered_qos_profiles'])[0]['depth'] == 2000
+        assert channel.metadata['topic_type_hash'] == HASH
+
+
+def test_file_layout_matches_rosbag2s_defaults(tmp_path):
+    bag = tmp_path / 'layout'
+    _write(bag, count=8000)
+    assert sorted(os.listdir(bag)) == ['layout_0.mcap', 'metadata.yaml']
+    with open(bag / 'layout_0.mcap', 'rb') as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        schema = next(iter(summary.schemas.values()))
+        assert schema.encoding == 'ros2msg'
+        assert summary.statistics.message_count == 16000
+        assert all(ci.compression == '' for ci in summary.chunk_indexes)  # no compression
+        assert len(summary.chunk_indexes) > 1  # chunked (768 KiB)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
+    assert info['relative_file_paths'] == ['layout_0.mcap']
+    assert info['duration']['nanoseconds'] == 7999 * 10 ** 6 + 300
+    topic = info['topics_with_message_count'][0]
+    assert topic['message_count'] == 8000
+    assert topic['topic_metadata']['offered_qos_profiles'][0]['reliability'] == 'reliable'
+
+
+def test_an_independent_reader_opens_our_bag(tmp_path):
+    """The rosbags library (its own rosbag2 and MCAP parsers) reads what we wrote."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import get_typestore, Stores
+    bag = tmp_path / 'independent'
+    _write(bag, count=300)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        assert reader.message_count == 600
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types['/joint_states'] == 'sensor_msgs/msg/JointState'
+        rows = [(c.topic, t, store.deserialize_cdr(raw, c.msgtype))
+                for c, t, raw in reader.messages()]
+    states = [m for topic, _, m in rows if topic == '/joint_states']
+    assert states[100].position.tolist() == [0.1, 0.5]
+    assert list(states[100].name) == ['arm_joint', 'pendulum_joint']
+
+
+def test_our_reader_opens_a_bag_written_by_an_independent_writer(tmp_path):
+    """A bag in rosbag2's layout written by rosbags, as `ros2 bag record -s mcap` would."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / 'theirs'
+    joint_state = store.types['sensor_msgs/msg/JointState']
+    header = store.types['std_msgs/msg/Header']
+    stamp = store.types['builtin_interfaces/msg/Time']
+    import numpy as np
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection('/joint_states', joint_state.__msgtype__,
+                                           typestore=store)
+        for k in range(50):
+            msg = joint_state(header=header(stamp=stamp(sec=0, nanosec=k * 1000000),
+                                            frame_id=''),
+                              name=['arm_joint', 'pendulum_joint'],
+                              position=np.array([0.0, 0.01 * k]),
+                              velocity=np.array([0.0, 0.0]), effort=np.array([0.0, 0.0]))
+            writer.write(connection, k * 1000000, store.serialize_cdr(msg, msg.__msgtype__))
+    with BagReader(str(bag)) as reader:
+        assert reader.topics['/joint_states'] == ('sensor_msgs/msg/JointState', 50)
+        last = list(reader.messages())[-1]
+        assert deserialize_message(last.data, JointState).position[1] == pytest.approx(0.49)
+
+
+def test_bad_bags_give_clear_errors(tmp_path):
+    with pytest.raises(BagError, match='no bag'):
+        BagReader(str(tmp_path / 'missing'))
+    (tmp_path / 'emptydir').mkdir()
+    with pytest.raises(BagError, match='no .mcap'):
+        BagReader(str(tmp_path / 'emptydir'))
+    empty = tmp_path / 'empty.mcap'
+    empty.write_bytes(b'')
+    with pytest.raises(BagError, match='empty'):
+        BagReader(str(empty))
+    bag = tmp_path / 'cut'
+    _write(bag, count=3000)
+    data = (bag / 'cut_0.mcap').read_bytes()
+    truncated = tmp_path / 'truncated.mcap'
+    truncated.write_bytes(data[:len(data) // 2])
+    with pytest.raises(BagError, match='repair'):
+        BagReader(str(truncated))
+    with BagReader(str(bag)) as reader:
+        with pytest.raises(BagError, match='no topic'):
+            list(reader.messages(['/nope']))
+    with pytest.raises(FileExistsError):
+        BagWriter(str(bag))
