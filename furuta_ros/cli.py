@@ -24,6 +24,25 @@ def _run(args):
     return run_main(args)
 
 
+def _bag(args):
+    from .bag.reader import BagError, BagReader
+    if args.action == 'repair':
+        from .bag.repair import repair
+        count, path = repair(args.bag)
+        print(f'repaired {path}: {count} messages recovered (original kept as {path}.orig)')
+        return 0
+    try:
+        with BagReader(args.bag) as reader:
+            print(f'{reader.path}: profile {reader.header.profile!r}, '
+                  f'{reader.summary.statistics.message_count} messages')
+            for topic, (type_name, count) in sorted(reader.topics.items()):
+                print(f'  {topic:<32} {type_name:<40} {count}')
+    except BagError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+    return 0
+
+
 def build_parser():
     """Return the argument parser of ``furuta-ros``."""
     parser = argparse.ArgumentParser(
@@ -61,6 +80,14 @@ def build_parser():
     run.add_argument('--friction', action='store_true', help='add the ADAMS friction model')
     run.add_argument('--out', help='write run.json, states.npz and the node logs here')
     run.set_defaults(handler=_run)
+
+    bag = commands.add_parser('bag', help='inspect or repair an MCAP bag',
+                              description='info: topics, types and counts of a bag. repair: '
+                                          'rewrite a bag whose recorder was killed, keeping '
+                                          'every complete chunk.')
+    bag.add_argument('action', choices=['info', 'repair'])
+    bag.add_argument('bag', help='a bag directory or .mcap file')
+    bag.set_defaults(handler=_bag)
     return parser
 
 

@@ -159,3 +159,49 @@ def test_bad_bags_give_clear_errors(tmp_path):
             list(reader.messages(['/nope']))
     with pytest.raises(FileExistsError):
         BagWriter(str(bag))
+
+
+KILLED_WRITER = '''
+import sys, time
+from furuta_ros.bag.writer import BagWriter
+from furuta_ros.bag import layout
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+writer = BagWriter(sys.argv[1], chunk_size=64 * 1024)
+writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [layout.qos_profile()], 'h')
+k = 0
+while True:
+    msg = JointState(name=['arm_joint', 'pendulum_joint'], position=[float(k), 0.0])
+    writer.write('/joint_states', serialize_message(msg), k * 1000000)
+    k += 1
+    if k % 500 == 0:
+        writer._stream.flush()
+        print(k, flush=True)
+'''
+
+
+def test_a_hard_killed_bag_is_readable_after_repair(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    bag = tmp_path / 'killed'
+    writer = subprocess.Popen([sys.executable, '-c', KILLED_WRITER, str(bag)],
+                              stdout=subprocess.PIPE, text=True)
+    for line in writer.stdout:
+        if int(line) >= 5000:
+            break
+    writer.send_signal(signal.SIGKILL)
+    writer.wait()
+    with pytest.raises(BagError, match='repair'):
+        BagReader(str(bag))
+    from furuta_ros.bag.repair import repair
+    recovered, path = repair(str(bag))
+    assert recovered >= 4000  # every complete chunk (64 KiB ~ 800 states)
+    with BagReader(str(bag)) as reader:
+        positions = [deserialize_message(m.data, JointState).position[0]
+                     for m in reader.messages()]
+    assert positions == [float(k) for k in range(recovered)]  # a prefix, nothing lost inside
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['message_count'] == recovered
+    assert info['relative_file_paths'] == ['killed_0.mcap']
+    assert os.path.exists(path + '.orig')

@@ -23,14 +23,16 @@ class BagWriter:
     A bag directory ``bag_dir`` holding ``<name>_0.mcap`` and, once closed, ``metadata.yaml``.
 
     :param bag_dir: created; it must not exist yet (rosbag2 refuses to overwrite a bag too).
+    :param file_name: the .mcap file's name; rosbag2's ``<bag name>_0.mcap`` by default.
     """
 
-    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE):
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, file_name=None):
         if os.path.exists(bag_dir):
             raise FileExistsError(f'bag {bag_dir} exists already')
         os.makedirs(bag_dir)
         self.bag_dir = bag_dir
-        self.relative_file = os.path.basename(os.path.normpath(bag_dir)) + '_0.mcap'
+        self.relative_file = file_name or (os.path.basename(os.path.normpath(bag_dir))
+                                           + '_0.mcap')
         self.path = os.path.join(bag_dir, self.relative_file)
         self._stream = open(self.path, 'wb')
         self._writer = Writer(self._stream, chunk_size=chunk_size,
