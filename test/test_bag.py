@@ -161,7 +161,7 @@ def test_bad_bags_give_clear_errors(tmp_path):
         BagWriter(str(bag))
 
 
-KILLED_WRITER = '''
+KILLED_WRITER = """
 import sys, time
 from furuta_ros.bag.writer import BagWriter
 from furuta_ros.bag import layout
@@ -177,7 +177,7 @@ while True:
     if k % 500 == 0:
         writer._stream.flush()
         print(k, flush=True)
-'''
+"""
 
 
 def test_a_hard_killed_bag_is_readable_after_repair(tmp_path):
