@@ -38,6 +38,7 @@ setup(
             'plant_simulator = furuta_ros.nodes.plant_simulator:main',
             'controller = furuta_ros.nodes.controller:main',
             'disturbance_injector = furuta_ros.nodes.disturbance_injector:main',
+            'recorder = furuta_ros.nodes.recorder:main',
         ],
     },
 )

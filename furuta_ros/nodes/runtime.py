@@ -24,7 +24,10 @@ _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEG
 
 def declare(node, name, default, description, read_only=False):
     """Declare a parameter with a descriptor (type from the default) and return its value."""
-    if isinstance(default, (list, tuple)):
+    if isinstance(default, (list, tuple)) and all(isinstance(v, str) for v in default):
+        default = list(default)
+        kind = ParameterType.PARAMETER_STRING_ARRAY
+    elif isinstance(default, (list, tuple)):
         default = [float(v) for v in default]
         kind = ParameterType.PARAMETER_DOUBLE_ARRAY
     else:

@@ -1,0 +1,88 @@
+"""The recorder over real DDS: lossless, clean close on SIGINT and SIGTERM, repair on SIGKILL."""
+
+import os
+import signal
+import time
+
+from furuta_ros.bag.reader import BagError, BagReader
+from furuta_ros.bag.repair import repair
+from furuta_ros.tools.graph import NodeSpec, run_graph
+from furuta_ros.tools.run import graph_nodes
+import pytest
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+import yaml
+
+from .graph_helpers import Graph, lease, next_domain
+
+CONTRACT = {'/joint_states', '/effort_controller/commands', '/disturbance',
+            '/controller/internals', '/diagnostics', '/clock'}
+
+
+def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(tmp_path):
+    bag = tmp_path / 'run'
+    nodes = graph_nodes('disturbed', mode='lockstep', duration_s=3.0,
+                        extra={'plant_simulator': {'wait_for_subscribers': 4},
+                               'disturbance_injector': {'start_s': 1.0}})
+    nodes.insert(0, NodeSpec('recorder', (), {'output': str(bag), 'use_sim_time': True}))
+    result = run_graph(nodes, domain_id=next_domain(), log_dir=str(tmp_path / 'logs'))
+    assert all(code == 0 for code in result.exit_codes.values()), result.logs
+    with BagReader(str(bag)) as reader:
+        counts = {topic: count for topic, (_, count) in reader.topics.items()}
+        assert set(counts) == CONTRACT
+        # Published vs recorded: the plant published 3001 states (and clocks), the controller
+        # answered each, the injector sent the pulse's two events.
+        assert counts['/joint_states'] == counts['/clock'] == 3001
+        assert counts['/effort_controller/commands'] == counts['/controller/internals'] == 3001
+        assert counts['/disturbance'] == 2
+        states = [deserialize_message(m.data, JointState)
+                  for m in reader.messages(['/joint_states'])]
+        assert [s.header.stamp.nanosec for s in states[:3]] == [0, 1000000, 2000000]
+        assert states[-1].position[1] == pytest.approx(result.state[-1, 1])
+        channel = next(c for c in reader.channels().values() if c.topic == '/joint_states')
+        offered = yaml.safe_load(channel.metadata['offered_qos_profiles'])
+        # As the graph reports it: DDS does not carry a writer's history depth to readers.
+        assert offered[0]['reliability'] == 'reliable' and offered[0]['durability'] == 'volatile'
+        assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['version'] == 9 and info['message_count'] == sum(counts.values())
+
+
+def _record_then(sig, tmp_path):
+    bag = tmp_path / f'signal_{sig}'
+    with lease(next_domain()) as held:
+        graph = Graph(held.domain_id, str(tmp_path))
+        try:
+            recorder = graph.start('recorder', output=str(bag))
+            graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0,
+                        initial_positions_rad=[0.0, 3.14159])
+            time.sleep(6.0)
+            recorder.popen.send_signal(sig)
+            code = recorder.popen.wait(timeout=20)
+        finally:
+            graph.stop()
+    return bag, code
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_recorder_closes_the_bag_cleanly_on_a_signal(tmp_path, sig):
+    bag, code = _record_then(sig, tmp_path)
+    assert code == 0
+    assert os.path.isfile(bag / 'metadata.yaml')
+    with BagReader(str(bag)) as reader:
+        assert reader.topics['/joint_states'][1] > 1000
+
+
+def test_after_sigkill_the_bag_is_repaired_to_its_last_complete_chunk(tmp_path):
+    bag, code = _record_then(signal.SIGKILL, tmp_path)
+    assert code == -signal.SIGKILL
+    assert not os.path.exists(bag / 'metadata.yaml')
+    with pytest.raises(BagError):
+        BagReader(str(bag))
+    recovered, _ = repair(str(bag))
+    assert recovered > 1000
+    with BagReader(str(bag)) as reader:
+        stamps = [deserialize_message(m.data, JointState).header.stamp
+                  for m in reader.messages(['/joint_states'])]
+    ns = [s.sec * 10 ** 9 + s.nanosec for s in stamps]
+    assert ns == sorted(ns) and len(ns) > 1000
