@@ -24,6 +24,19 @@ def _run(args):
     return run_main(args)
 
 
+def _analyze(args):
+    from .analysis.bags import analyze
+    from .bag.reader import BagError
+    try:
+        rows = analyze(args.bag, args.out, figures=not args.no_figures)
+    except BagError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+    print(f'analysed {len(rows)} bag(s): wrote {args.out}/report.md, results.json, CSV and '
+          f'figures')
+    return 0
+
+
 def _bag(args):
     from .bag.reader import BagError, BagReader
     if args.action == 'repair':
@@ -79,7 +92,20 @@ def build_parser():
     run.add_argument('--reading', choices=list(READINGS), default=READINGS[0])
     run.add_argument('--friction', action='store_true', help='add the ADAMS friction model')
     run.add_argument('--out', help='write run.json, states.npz and the node logs here')
+    run.add_argument('--record', metavar='BAG', help='record every topic into this bag '
+                                                     '(rosbag2 MCAP layout)')
     run.set_defaults(handler=_run)
+
+    analyze = commands.add_parser(
+        'analyze', help='turn bags into the metrics of the paper, CSV and figures',
+        description='Analyse a bag (or every bag under a directory): metrics of section 4.3 '
+                    'from /joint_states, the offline simulation of the same run beside them '
+                    'when the bag names it, the numbers of the paper; report.md, results.json, '
+                    'CSV and PNG.')
+    analyze.add_argument('bag', help='a bag directory, .mcap file, or a directory of bags')
+    analyze.add_argument('--out', default='out/analysis', help='output directory')
+    analyze.add_argument('--no-figures', action='store_true')
+    analyze.set_defaults(handler=_analyze)
 
     bag = commands.add_parser('bag', help='inspect or repair an MCAP bag',
                               description='info: topics, types and counts of a bag. repair: '

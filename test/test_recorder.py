@@ -6,7 +6,7 @@ import time
 
 from furuta_ros.bag.reader import BagError, BagReader
 from furuta_ros.bag.repair import repair
-from furuta_ros.tools.graph import NodeSpec, run_graph
+from furuta_ros.tools.graph import run_graph
 from furuta_ros.tools.run import graph_nodes
 import pytest
 from rclpy.serialization import deserialize_message
@@ -19,21 +19,26 @@ CONTRACT = {'/joint_states', '/effort_controller/commands', '/disturbance',
             '/controller/internals', '/diagnostics', '/clock'}
 
 
-def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(tmp_path):
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """Record a disturbed lockstep run of 6 s as `furuta-ros run --record` records it."""
+    tmp_path = tmp_path_factory.mktemp('recorded')
     bag = tmp_path / 'run'
-    nodes = graph_nodes('disturbed', mode='lockstep', duration_s=3.0,
-                        extra={'plant_simulator': {'wait_for_subscribers': 4},
-                               'disturbance_injector': {'start_s': 1.0}})
-    nodes.insert(0, NodeSpec('recorder', (), {'output': str(bag), 'use_sim_time': True}))
+    nodes = graph_nodes('disturbed', mode='lockstep', duration_s=6.0, record=str(bag))
     result = run_graph(nodes, domain_id=next_domain(), log_dir=str(tmp_path / 'logs'))
+    return bag, result
+
+
+def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(recorded):
+    bag, result = recorded
     assert all(code == 0 for code in result.exit_codes.values()), result.logs
     with BagReader(str(bag)) as reader:
         counts = {topic: count for topic, (_, count) in reader.topics.items()}
         assert set(counts) == CONTRACT
         # Published vs recorded: the plant published 3001 states (and clocks), the controller
         # answered each, the injector sent the pulse's two events.
-        assert counts['/joint_states'] == counts['/clock'] == 3001
-        assert counts['/effort_controller/commands'] == counts['/controller/internals'] == 3001
+        assert counts['/joint_states'] == counts['/clock'] == 6001
+        assert counts['/effort_controller/commands'] == counts['/controller/internals'] == 6001
         assert counts['/disturbance'] == 2
         states = [deserialize_message(m.data, JointState)
                   for m in reader.messages(['/joint_states'])]
@@ -46,6 +51,22 @@ def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(tmp_path):
         assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['version'] == 9 and info['message_count'] == sum(counts.values())
+    assert info['custom_data']['controller'] == 'dual_ann'
+
+
+def test_analysis_of_the_recorded_run_matches_the_offline_run(recorded, tmp_path):
+    from furuta_ros.analysis.bags import analyze
+    bag, _ = recorded
+    rows = analyze(str(bag), str(tmp_path / 'analysis'))
+    (row,) = rows
+    assert row['scenario'] == 'disturbed' and row['controller'] == 'dual_ann'
+    assert row['max_deviation_from_offline_rad'] < 1e-9
+    assert row['max_e1_5_10_deg'] > 1.0  # the pulse at 5 s is in the bag
+    out = tmp_path / 'analysis'
+    assert (out / 'run.csv').read_text().splitlines()[0].startswith('t_s,q0_rad')
+    assert len((out / 'run.csv').read_text().splitlines()) == 6002
+    assert (out / 'run.png').read_bytes()[:4] == b'\x89PNG'
+    assert 'offline' in (out / 'report.md').read_text()
 
 
 def _record_then(sig, tmp_path):

@@ -46,7 +46,7 @@ def dump_qos_profiles(profiles):
         profiles) else ''
 
 
-def bag_metadata(relative_file, topics, start_ns, end_ns):
+def bag_metadata(relative_file, topics, start_ns, end_ns, custom_data=None):
     """
     Return the bag metadata (the dict under ``rosbag2_bagfile_information``).
 
@@ -77,7 +77,7 @@ def bag_metadata(relative_file, topics, start_ns, end_ns):
         'files': [{'path': relative_file,
                    'starting_time': {'nanoseconds_since_epoch': start},
                    'duration': {'nanoseconds': duration}, 'message_count': count}],
-        'custom_data': {},
+        'custom_data': dict(custom_data or {}),
         'ros_distro': ROS_DISTRO,
     }
 

@@ -9,7 +9,7 @@ it as ``<file>.orig``.
 
 import os
 
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 import yaml
 
@@ -26,6 +26,12 @@ def _records(path):
             return
 
 
+def _custom_data(record):
+    text = record.metadata.get('serialized_metadata', '')
+    info = (yaml.safe_load(text) or {}).get('rosbag2_bagfile_information', {})
+    return info.get('custom_data') or {}
+
+
 def repair(bag):
     """
     Rewrite a truncated bag; return (messages recovered, path of the repaired .mcap).
@@ -36,7 +42,7 @@ def repair(bag):
     bag_dir = os.path.dirname(os.path.abspath(source))
     original = source + '.orig'
     os.replace(source, original)
-    schemas, channels, messages = {}, {}, []
+    schemas, channels, messages, custom = {}, {}, [], {}
     for record in _records(original):
         if isinstance(record, Schema):
             schemas[record.id] = record
@@ -44,8 +50,12 @@ def repair(bag):
             channels[record.id] = record
         elif isinstance(record, Message):
             messages.append(record)
+        elif isinstance(record, Metadata) and record.name == 'furuta_ros':
+            custom = dict(record.metadata)
+        elif isinstance(record, Metadata) and record.name == 'rosbag2':
+            custom = _custom_data(record)
     temporary = bag_dir + '.repairing'
-    writer = BagWriter(temporary, file_name=os.path.basename(source))
+    writer = BagWriter(temporary, file_name=os.path.basename(source), custom_data=custom)
     for channel in channels.values():
         schema = schemas.get(channel.schema_id)
         profiles = yaml.safe_load(channel.metadata.get('offered_qos_profiles') or '[]') or []

@@ -26,7 +26,7 @@ class BagWriter:
     :param file_name: the .mcap file's name; rosbag2's ``<bag name>_0.mcap`` by default.
     """
 
-    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, file_name=None):
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, file_name=None, custom_data=None):
         if os.path.exists(bag_dir):
             raise FileExistsError(f'bag {bag_dir} exists already')
         os.makedirs(bag_dir)
@@ -39,10 +39,16 @@ class BagWriter:
                               compression=CompressionType.NONE, index_types=IndexType.ALL,
                               use_chunking=True, use_statistics=True, use_summary_offsets=True)
         self._writer.start(profile=layout.PROFILE, library=LIBRARY)
+        if custom_data:
+            # Also at the start, where a SIGKILL cannot take it away (rosbag2's own Metadata
+            # record is written at close).
+            self._writer.add_metadata('furuta_ros', {str(k): str(v)
+                                                     for k, v in custom_data.items()})
         self._schemas, self._channels, self.topics = {}, {}, {}
         self._sequence = {}
         self.start_ns, self.end_ns = None, None
         self.closed = False
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
 
     def add_topic(self, topic, type_name, qos_profiles=(), type_hash='', definition=None):
         """Register a topic (a channel, and its type's schema once); idempotent per topic."""
@@ -78,7 +84,7 @@ class BagWriter:
     def metadata(self):
         """Return the bag metadata as it stands."""
         return layout.bag_metadata(self.relative_file, list(self.topics.values()),
-                                   self.start_ns or 0, self.end_ns or 0)
+                                   self.start_ns or 0, self.end_ns or 0, self.custom_data)
 
     def close(self):
         """Write the rosbag2 Metadata record, the summary, and metadata.yaml."""
@@ -97,8 +103,8 @@ class BagWriter:
 class QueuedBagWriter:
     """A BagWriter on its own thread: ``add_topic`` and ``write`` only enqueue."""
 
-    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE):
-        self.bag = BagWriter(bag_dir, chunk_size)
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, custom_data=None):
+        self.bag = BagWriter(bag_dir, chunk_size, custom_data=custom_data)
         self._queue = queue.SimpleQueue()
         self.error = None
         self._thread = threading.Thread(target=self._drain, name='bag_writer', daemon=True)

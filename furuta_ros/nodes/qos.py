@@ -45,8 +45,9 @@ DISTURBANCE_PLANT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                durability=DurabilityPolicy.VOLATILE)
 
 # /clock in lockstep. RELIABLE writer (matches rclpy's BEST_EFFORT clock reader and a
-# recorder); depth 1: only the newest time matters.
-CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+# recorder), deep like the state stream so a recorder loses no tick; the nodes' own clock
+# readers keep only the newest.
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
 

@@ -45,8 +45,8 @@ def bag_qos(profile):
     """Return an rclpy QoSProfile as rosbag2 serialises an offered profile."""
     def duration(value):
         ns = value.nanoseconds
-        if ns <= 0 or ns >= 2 ** 63 - 1:
-            return None  # unspecified or infinite: rosbag2 writes RMW_DURATION_INFINITE
+        if ns >= 2 ** 63 - 1:
+            return None  # infinite: rosbag2 writes RMW_DURATION_INFINITE
         return {'sec': ns // 10 ** 9, 'nsec': ns % 10 ** 9}
     return layout.qos_profile(
         history=profile.history.name.lower(), depth=profile.depth,
@@ -78,13 +78,17 @@ class Recorder(Node):
         for name, default, description in (
                 ('topics', DEFAULT_TOPICS, 'topics to record'),
                 ('output', '', 'bag directory to create; default furuta_bag_<date>_<time>'),
-                ('discovery_period_s', 0.2, 'how often topics of unknown type are looked up')):
+                ('discovery_period_s', 0.2, 'how often topics of unknown type are looked up'),
+                ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
+                                      '(furuta-ros run writes scenario, controller, mode, '
+                                      'reading)')):
             declare(self, name, default, description, read_only=True)
             names.append(name)
         reject_undeclared(self)
         values = parameter_values(self, names)
         self.output = values['output'] or datetime.now().strftime('furuta_bag_%Y%m%d_%H%M%S')
-        self.writer = QueuedBagWriter(self.output)
+        custom = dict(entry.split('=', 1) for entry in values['custom_data'] if '=' in entry)
+        self.writer = QueuedBagWriter(self.output, custom_data=custom)
         self.counts = {}
         self._registered = set()
         self._pending = []

@@ -60,16 +60,19 @@ class RunOutcome:
 
 
 def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=None,
-                reading=READINGS[0], friction=False, extra=None):
+                reading=READINGS[0], friction=False, extra=None, record=None):
     """
     Return the NodeSpecs of one run.
 
     :param extra: {node name: {parameter: value}} added last (they win).
+    :param record: a bag directory to record the run into (adds the recorder).
     """
     scenario_path = scenario_file(scenario)
     plant_files = (plant_reading_file(reading),) + (('friction_adams.yaml',) if friction else ())
     lockstep = mode == 'lockstep'
-    plant_params = {'mode': mode, 'wait_for_subscribers': 3}
+    # Subscribers the plant waits for: controller, the injector's first look, the supervisor
+    # (and the recorder).
+    plant_params = {'mode': mode, 'wait_for_subscribers': 4 if record else 3}
     if duration_s is not None:
         plant_params['duration_s'] = float(duration_s)
     if lockstep:
@@ -88,6 +91,13 @@ def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=Non
         NodeSpec('plant_simulator', plant_files + ('plant_simulator.yaml', scenario_path),
                  {**plant_params, **extra.get('plant_simulator', {})}),
     ]
+    if record:
+        custom = [f'scenario={os.path.splitext(os.path.basename(scenario))[0]}',
+                  f'controller={controller}', f'mode={mode}', f'reading={reading}',
+                  f'friction={str(friction).lower()}']
+        nodes.insert(0, NodeSpec('recorder', (), {'output': os.path.abspath(record),
+                                                  'use_sim_time': lockstep,
+                                                  'custom_data': custom}))
     return nodes
 
 
@@ -125,9 +135,10 @@ def plant_summary(logs):
 
 def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                  reading=READINGS[0], friction=False, extra=None, stream=None, log_dir=None,
-                 domain_id=None):
-    """Run one scenario through the graph; return its RunOutcome."""
-    nodes = graph_nodes(scenario, controller, mode, duration_s, reading, friction, extra)
+                 domain_id=None, record=None):
+    """Run one scenario through the graph (recorded into ``record`` if given)."""
+    nodes = graph_nodes(scenario, controller, mode, duration_s, reading, friction, extra,
+                        record)
     plant = load_parameters(nodes[-1].params_files, 'plant_simulator')
     duration = duration_s if duration_s is not None else plant.get('duration_s', 10.0)
     timeout = 60.0 + (duration or 3600.0) * (20.0 if mode == 'lockstep' else 2.0)
@@ -143,7 +154,8 @@ def main(args):
     if args.controller not in CONTROLLER_TYPES:
         raise SystemExit(f'unknown controller {args.controller!r}')
     result = run_scenario(args.scenario, args.controller, args.mode, args.duration,
-                          args.reading, args.friction, stream=sys.stderr, log_dir=args.out)
+                          args.reading, args.friction, stream=sys.stderr, log_dir=args.out,
+                          record=args.record)
     row = result.row()
     status = f'FELL at {result.fall_time_s:.3f} s' if result.fell else 'balanced'
     print(f'{args.scenario} / {args.controller} / {args.mode}: {status}; {result.states} '

@@ -1,0 +1,222 @@
+"""
+``furuta-ros analyze BAG_OR_DIR``: bags, ours or ``ros2 bag record -s mcap``'s, into tables.
+
+Each bag's /joint_states gives the time series (stamps, positions, velocities, and in effort the
+torques applied over each period); the metrics are the core's (furuta_ros.core.metrics). When
+the bag's custom_data names its scenario, controller and reading (``furuta-ros run`` records
+them), the same run is simulated offline and shown beside it, with the paper's numbers.
+"""
+
+import csv
+from dataclasses import dataclass, field
+import json
+import math
+import os
+
+import numpy as np
+
+from ..bag.reader import BagError, BagReader
+from ..core.contract import InvalidMessage, state_from_joint_state
+from ..core.metrics import empty_metrics, paper_metrics
+
+STATE_TOPIC = '/joint_states'
+STATE_TYPE = 'sensor_msgs/msg/JointState'
+FALL_LIMIT_RAD = math.pi / 2.0
+
+
+@dataclass
+class BagRun:
+    """One bag's run: time series and what its metadata says about it."""
+
+    bag: str
+    t: np.ndarray
+    state: np.ndarray
+    applied: np.ndarray
+    custom: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def u(self):
+        """Return the arm torque applied from each sample on (state k holds period k - 1's)."""
+        if len(self.applied) < 2:
+            return np.zeros(len(self.applied))
+        return np.r_[self.applied[1:, 0], self.applied[-1, 0]]
+
+    def label(self):
+        """Return 'scenario / controller / mode', or the bag name."""
+        parts = [self.custom.get(k) for k in ('scenario', 'controller', 'mode')]
+        return ' / '.join(p for p in parts if p) or os.path.basename(self.bag)
+
+
+def _custom_data(reader):
+    records = reader.metadata_records()
+    if 'rosbag2' in records:
+        import yaml
+        text = records['rosbag2'].get('serialized_metadata', '')
+        info = (yaml.safe_load(text) or {}).get('rosbag2_bagfile_information', {})
+        if info.get('custom_data'):
+            return dict(info['custom_data'])
+    return dict(records.get('furuta_ros', {}))
+
+
+def load_bag(bag):
+    """Read a bag's /joint_states into a BagRun; BagError for what a bag must have."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    with BagReader(bag) as reader:
+        if STATE_TOPIC not in reader.topics:
+            raise BagError(f'{bag} has no {STATE_TOPIC} (topics: {sorted(reader.topics)})')
+        type_name = reader.topics[STATE_TOPIC][0]
+        if type_name != STATE_TYPE:
+            raise BagError(f'{bag}: {STATE_TOPIC} is {type_name!r}, not {STATE_TYPE}')
+        stamps, states, applied = [], [], []
+        for message in reader.messages([STATE_TOPIC]):
+            msg = deserialize_message(message.data, JointState)
+            try:
+                state = state_from_joint_state(msg.name, msg.position, msg.velocity)
+            except InvalidMessage as error:
+                raise BagError(f'{bag}: a {STATE_TOPIC} message breaks the contract: '
+                               f'{error}') from None
+            stamps.append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
+            states.append(state)
+            effort = list(msg.effort)
+            applied.append(effort[:2] if len(effort) >= 2 else [0.0, 0.0])
+        if not stamps:
+            raise BagError(f'{bag}: {STATE_TOPIC} holds no messages')
+        stamps = np.array(stamps, dtype=np.int64)
+        return BagRun(bag=bag, t=(stamps - stamps[0]) * 1e-9, state=np.array(states),
+                      applied=np.array(applied, dtype=float), custom=_custom_data(reader),
+                      counts={t: c for t, (_, c) in reader.topics.items()})
+
+
+def run_metrics(run):
+    """Return (fell, fall time, metrics) of a BagRun, as the offline experiments define them."""
+    beyond = np.nonzero(np.abs(run.state[:, 1]) > FALL_LIMIT_RAD)[0]
+    if beyond.size:
+        return True, float(run.t[beyond[0]]), empty_metrics()
+    return False, None, paper_metrics(run.t, run.state[:, 0], run.state[:, 1], run.u)
+
+
+def offline_counterpart(run):
+    """Simulate the bag's run offline when its metadata names it; None otherwise."""
+    from .experiments import DISTURBED, execute, NOMINAL, RunSpec
+    scenario = {'nominal': NOMINAL, 'disturbed': DISTURBED}.get(run.custom.get('scenario'))
+    controller, reading = run.custom.get('controller'), run.custom.get('reading')
+    if scenario is None or not controller or not reading:
+        return None
+    table = 'table2' if scenario is NOMINAL else 'table3'
+    row, result = execute(RunSpec(table, scenario, reading, controller))
+    return row, result
+
+
+def find_bags(path):
+    """Return the bag directories (or .mcap files) at or under ``path``."""
+    if os.path.isfile(path) or os.path.isfile(os.path.join(path, 'metadata.yaml')):
+        return [path]
+    if not os.path.isdir(path):
+        raise BagError(f'no bag at {path}')
+    if any(f.endswith('.mcap') for f in os.listdir(path)):
+        return [path]
+    found = []
+    for root, dirs, files in os.walk(path):
+        dirs.sort()
+        if 'metadata.yaml' in files or any(f.endswith('.mcap') for f in files):
+            found.append(root)
+            dirs[:] = []
+    if not found:
+        raise BagError(f'no bag under {path}')
+    return found
+
+
+def write_csv(run, path):
+    """Write a run's time series as CSV (SI units)."""
+    with open(path, 'w', newline='', encoding='utf-8') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(['t_s', 'q0_rad', 'q1_rad', 'dq0_radps', 'dq1_radps', 'u_nm',
+                         'arm_torque_applied_nm', 'pendulum_torque_applied_nm'])
+        for row in zip(run.t, *run.state.T, run.u, *run.applied.T):
+            writer.writerow([f'{v:.9g}' for v in row])
+
+
+def analyze(path, out_dir, figures=True):
+    """Analyse every bag at ``path``; write report.md, results.json, CSV and figures."""
+    from .experiments import PAPER
+    os.makedirs(out_dir, exist_ok=True)
+    rows, sections = [], []
+    for bag in find_bags(path):
+        run = load_bag(bag)
+        name = os.path.basename(os.path.normpath(bag))
+        fell, fall_time, metrics = run_metrics(run)
+        offline = offline_counterpart(run)
+        table = 'table2' if run.custom.get('scenario') == 'nominal' else 'table3'
+        row = {'table': f'bag_{run.custom.get("mode", "unknown")}', 'of_table': table,
+               'scenario': run.custom.get('scenario'), 'reading': run.custom.get('reading'),
+               'controller': run.custom.get('controller'), 'hidden_neurons': None,
+               'init': None, **metrics, 'fell': fell, 'fall_time_s': fall_time,
+               'bag': bag, 'messages': run.counts}
+        deviation = None
+        if offline is not None:
+            _, result = offline
+            n = min(len(result.t), len(run.t))
+            deviation = float(np.max(np.abs(run.state[:n, :2] - result.state[:n, :2])))
+        row['max_deviation_from_offline_rad'] = deviation
+        rows.append(row)
+        write_csv(run, os.path.join(out_dir, f'{name}.csv'))
+        if figures:
+            _figure(run, offline[1] if offline else None, os.path.join(out_dir, f'{name}.png'))
+        paper = PAPER.get((table, run.custom.get('controller')), {})
+        sections.append(_section(name, run, row, offline[0] if offline else None, paper,
+                                 figures))
+    with open(os.path.join(out_dir, 'results.json'), 'w', encoding='utf-8') as handle:
+        json.dump(rows, handle, indent=1, allow_nan=False, default=str)
+    with open(os.path.join(out_dir, 'report.md'), 'w', encoding='utf-8') as handle:
+        handle.write('# Bag analysis\n\nEach bag: metrics from its /joint_states (the metric '
+                     'code of the core), the same run simulated offline where the bag names it, '
+                     'and the number of the paper.\n\n' + '\n'.join(sections))
+    return rows
+
+
+def _fmt(value):
+    from .experiments import fmt
+    return fmt(value)
+
+
+def _section(name, run, row, offline_row, paper, figures):
+    lines = [f'## {name}: {run.label()}', '',
+             f'{len(run.t)} states over {run.t[-1]:.3f} s; messages: '
+             + ', '.join(f'{t} {c}' for t, c in sorted(run.counts.items())), '']
+    if row['fell']:
+        lines.append(f'The pendulum fell at {row["fall_time_s"]:.3f} s.\n')
+    lines += ['| metric | bag | offline | paper |', '|---|---|---|---|']
+    for metric in ('max_e1_5_10_deg', 'max_e1_2_10_deg', 'rms_e1_deg', 'settling_time_s',
+                   'tv_u', 'int_u2', 'peak_u_nm', 'final_q0_deg'):
+        offline = offline_row.get(metric) if offline_row else None
+        lines.append(f'| {metric} | {_fmt(row.get(metric))} | {_fmt(offline)} | '
+                     f'{_fmt(paper.get(metric))} |')
+    if row['max_deviation_from_offline_rad'] is not None:
+        lines.append(f'\nLargest |q(bag) - q(offline)|: '
+                     f'{_fmt(row["max_deviation_from_offline_rad"])} rad.')
+    if figures:
+        lines.append(f'\n![{name}]({name}.png)')
+    return '\n'.join(lines) + '\n'
+
+
+def _figure(run, offline, path):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    axes[0].plot(run.t, np.degrees(run.state[:, 1]), label='bag', linewidth=1.0)
+    axes[1].plot(run.t, run.u, label='bag', linewidth=1.0)
+    if offline is not None:
+        axes[0].plot(offline.t, np.degrees(offline.q1), '--', label='offline', linewidth=1.0)
+        axes[1].plot(offline.t, offline.u, '--', label='offline', linewidth=1.0)
+    for ax, label in zip(axes, ('q1 (deg)', 'u (N m)')):
+        ax.set_xlabel('t (s)')
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(run.label(), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
