@@ -9,6 +9,7 @@ the runs use the parameter files in ``config/`` and the scenario choices documen
 from dataclasses import dataclass, replace
 import json
 import os
+import shutil
 import sys
 import time
 
@@ -164,17 +165,26 @@ def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + 
     :return: rows (``table`` = graph_<mode>, the offline schema plus the graph's own fields).
     """
     from ..tools.run import run_scenario
+    from .bags import load_bag, run_metrics
     rows = []
     jobs = [(mode, table, scenario, controller) for mode in modes
             for table, scenario in GRAPH_SCENARIOS for controller in controllers]
     for index, (mode, table, scenario, controller) in enumerate(jobs, 1):
         tic = time.perf_counter()
         log_dir = os.path.join(out_dir, 'graph_logs', f'{mode}_{scenario}_{controller}')
-        run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir)
+        bag = os.path.join(out_dir, 'bags', f'{mode}_{scenario}_{controller}')
+        shutil.rmtree(bag, ignore_errors=True)  # a previous demo's bag in this output dir
+        run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir,
+                           record=bag)
+        # The table's numbers come from the bag, through the same analysis `furuta-ros
+        # analyze` runs; the supervisor's own collection cross-checks the count.
+        recorded = load_bag(bag)
+        fell, fall_time, metrics = run_metrics(recorded)
         row = {'table': f'graph_{mode}', 'of_table': table, 'scenario': scenario,
                'reading': reading, 'controller': controller, 'hidden_neurons': None,
-               'init': None, 'friction': False, **run.metrics, 'fell': run.fell,
-               'fall_time_s': run.fall_time_s, 'states': run.states, 'commands': run.commands,
+               'init': None, 'friction': False, **metrics, 'fell': fell,
+               'fall_time_s': fall_time, 'bag': bag, 'bag_messages': recorded.counts,
+               'states': run.states, 'commands': run.commands,
                'missing_periods': run.missing_periods,
                'exit_codes': {k: int(v) for k, v in run.exit_codes.items()},
                'max_deviation_from_offline_rad': _deviation(run, table, controller, reading),

@@ -312,15 +312,18 @@ def _graph_section(rows):
     if not graph:
         return ''
     lines = ['## Through the ROS 2 graph', '',
-             'Tables 2 and 3 again, each run as three processes (plant_simulator, controller, '
-             'disturbance_injector) over DDS, collected by the `furuta-ros run` supervisor. '
+             'Tables 2 and 3 again, each run as four processes (plant_simulator, controller, '
+             'disturbance_injector, recorder) over DDS; the numbers are the analysis of each '
+             'recorded bag (`bags/<mode>_<scenario>_<controller>`, rosbag2 MCAP layout, '
+             'open them in Foxglove or replay them). '
              '"deviation" is the largest |q(graph) - q(offline)| over the run. In lockstep the '
              'graph computes what the offline simulator computes; in realtime a command that '
              'misses its 1 ms tick is applied one period late (zero-order hold), so the runs '
              'differ by the timing of this machine.', '',
              '| mode | scenario | controller | RMS e1 graph (deg) | RMS e1 offline (deg) | '
-             'deviation (rad) | states / commands | served in time | loop rate (Hz) |',
-             '|---|---|---|---|---|---|---|---|---|']
+             'deviation (rad) | states / commands | recorded states | served in time | '
+             'loop rate (Hz) |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for row in graph:
         offline = select(rows, table=row['of_table'], reading=row['reading'],
                          controller=row['controller'])
@@ -330,7 +333,8 @@ def _graph_section(rows):
             f'| {row["table"][6:]} | {row["scenario"]} | {NAMES[row["controller"]]} | '
             f'{_cell([row], "rms_e1_deg")} | {_cell(offline, "rms_e1_deg")} | '
             f'{fmt(row["max_deviation_from_offline_rad"])} | {row["states"]} / '
-            f'{row["commands"]} | {"-" if served is None else f"{100 * served:.1f} %"} | '
+            f'{row["commands"]} | {row["bag_messages"].get("/joint_states", 0)} | '
+            f'{"-" if served is None else f"{100 * served:.1f} %"} | '
             f'{"-" if rate is None else f"{rate:.0f}"} |')
     return '\n'.join(lines) + '\n\n'
 

@@ -16,6 +16,7 @@ cleanly; after a SIGKILL, ``furuta-ros bag repair`` recovers every complete chun
 from datetime import datetime
 from functools import partial
 import importlib
+import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -69,9 +70,6 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 class Recorder(Node):
     """The recorder node (see the module docstring)."""
 
-    # Two-argument (message, info) callbacks crash rclpy 7.1.6's EventsExecutor.
-    executor_kind = 'single'
-
     def __init__(self):
         super().__init__('recorder')
         names = []
@@ -79,6 +77,11 @@ class Recorder(Node):
                 ('topics', DEFAULT_TOPICS, 'topics to record'),
                 ('output', '', 'bag directory to create; default furuta_bag_<date>_<time>'),
                 ('discovery_period_s', 0.2, 'how often topics of unknown type are looked up'),
+                ('executor', 'events', 'events: fast, publish time = receive time (its '
+                                       '(msg, info) callbacks crash in rclpy 7.1.6); single: '
+                                       'publish time = source timestamp, slower'),
+                ('stop_after_idle_s', 0.0, 'close the bag and exit once no message has '
+                                           'arrived for this long (wall time); 0: never'),
                 ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
                                       '(furuta-ros run writes scenario, controller, mode, '
                                       'reading)')):
@@ -87,6 +90,7 @@ class Recorder(Node):
         reject_undeclared(self)
         values = parameter_values(self, names)
         self.output = values['output'] or datetime.now().strftime('furuta_bag_%Y%m%d_%H%M%S')
+        self.executor_kind = values['executor']
         custom = dict(entry.split('=', 1) for entry in values['custom_data'] if '=' in entry)
         self.writer = QueuedBagWriter(self.output, custom_data=custom)
         self.counts = {}
@@ -98,12 +102,27 @@ class Recorder(Node):
             else:
                 self._pending.append(topic)
         self.create_timer(values['discovery_period_s'], self._discover)
+        self.stop_after_idle_s = values['stop_after_idle_s']
+        self._last_message = None
+        self._finished = False
         self.get_logger().info(f'recording {len(values["topics"])} topics into {self.output}')
 
     def _subscribe(self, topic, type_name, qos):
         self.counts[topic] = 0
-        self.create_subscription(message_class(type_name), topic,
-                                 partial(self._on_message, topic, type_name), qos, raw=True)
+        callback = (partial(self._on_message_info, topic, type_name)
+                    if self.executor_kind == 'single' else
+                    partial(self._on_message, topic, type_name))
+        self.create_subscription(message_class(type_name), topic, callback, qos, raw=True)
+
+    def finished(self):
+        """Return True once idle for stop_after_idle_s after the first message."""
+        if self.stop_after_idle_s > 0.0 and self._last_message is not None and (
+                time.monotonic() - self._last_message > self.stop_after_idle_s):
+            if not self._finished:
+                self._finished = True
+                self.get_logger().info(f'idle for {self.stop_after_idle_s:g} s: closing')
+            return True
+        return False
 
     def _discover(self):
         for topic in list(self._pending):
@@ -126,12 +145,20 @@ class Recorder(Node):
         self.writer.add_topic(topic, type_name, profiles, type_hash)
         self._registered.add(topic)
 
-    def _on_message(self, topic, type_name, data, info):
+    def _on_message(self, topic, type_name, data):
         if topic not in self._registered:
             self._register(topic, type_name)
+        self._last_message = time.monotonic()
+        self.counts[topic] += 1
+        self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+
+    def _on_message_info(self, topic, type_name, data, info):
+        if topic not in self._registered:
+            self._register(topic, type_name)
+        self._last_message = time.monotonic()
         self.counts[topic] += 1
         self.writer.write(topic, data, self.get_clock().now().nanoseconds,
-                          info.get('source_timestamp') if isinstance(info, dict) else None)
+                          info.get('source_timestamp'))
 
     def close(self):
         """Close the bag: queued messages, summary, metadata.yaml."""

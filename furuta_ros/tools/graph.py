@@ -24,6 +24,8 @@ from ..core.contract import JOINT_NAMES
 from ..core.params import config_path
 
 PACKAGE = 'furuta_ros'
+RECORDED_TOPICS = ('/joint_states', '/effort_controller/commands', '/controller/internals',
+                   '/disturbance', '/clock')
 DOMAIN_RANGE = (20, 99)
 LOCK_DIR = os.path.join(tempfile.gettempdir(), 'furuta_ros_domains')
 
@@ -215,6 +217,10 @@ class _Collector:
     def publishers(self, topic):
         return self.node.count_publishers(topic)
 
+    def recorder_subscribes(self, topic):
+        return any(info.node_name == 'recorder'
+                   for info in self.node.get_subscriptions_info_by_topic(topic))
+
     def subscribers(self, topic):
         return self.node.count_subscribers(topic)
 
@@ -265,6 +271,11 @@ def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None,
                 if any(p.poll() not in (None, 0) for p in processes.values() if p is not plant):
                     break  # a node died: stop the run and report it
             collector.spin_for(0.3)  # the last states in flight
+            drain_deadline = time.monotonic() + 60.0
+            recorders = [p for n, p in processes.items() if n == 'recorder']
+            while any(p.poll() is None for p in recorders) and (
+                    time.monotonic() < drain_deadline):
+                collector.spin_for(0.1)  # a recorder closes itself once it has caught up
         except KeyboardInterrupt:
             interrupted = True
         finally:
@@ -290,10 +301,16 @@ def _wait_for_peers(collector, processes, timeout_s):
         wanted.append('/effort_controller/commands')
     if 'disturbance_injector' in processes:
         wanted.append('/disturbance')
+    recorded = RECORDED_TOPICS if 'recorder' in processes else ()
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         collector.spin_for(0.05)
-        if all(collector.publishers(topic) > 0 for topic in wanted):
+        if (all(collector.publishers(topic) > 0 for topic in wanted)
+                and all(collector.recorder_subscribes(topic) for topic in recorded)):
+            if recorded:
+                # Its readers are on the graph; give the writers a moment to match them, so
+                # the first message of every topic is in the bag.
+                collector.spin_for(0.5)
             return
         if any(p.poll() is not None for p in processes.values()):
             return

@@ -95,8 +95,11 @@ def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=Non
         custom = [f'scenario={os.path.splitext(os.path.basename(scenario))[0]}',
                   f'controller={controller}', f'mode={mode}', f'reading={reading}',
                   f'friction={str(friction).lower()}']
+        # The recorder closes the bag by itself once the stream has stopped: whatever it
+        # still had to take from DDS when the plant finished is then in the bag.
         nodes.insert(0, NodeSpec('recorder', (), {'output': os.path.abspath(record),
                                                   'use_sim_time': lockstep,
+                                                  'stop_after_idle_s': 1.0,
                                                   'custom_data': custom}))
     return nodes
 
