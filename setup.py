@@ -39,6 +39,7 @@ setup(
             'controller = furuta_ros.nodes.controller:main',
             'disturbance_injector = furuta_ros.nodes.disturbance_injector:main',
             'recorder = furuta_ros.nodes.recorder:main',
+            'replayer = furuta_ros.nodes.replayer:main',
         ],
     },
 )

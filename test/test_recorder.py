@@ -107,3 +107,56 @@ def test_after_sigkill_the_bag_is_repaired_to_its_last_complete_chunk(tmp_path):
                   for m in reader.messages(['/joint_states'])]
     ns = [s.sec * 10 ** 9 + s.nanosec for s in stamps]
     assert ns == sorted(ns) and len(ns) > 1000
+
+
+def test_replaying_recorded_states_into_a_fresh_controller_gives_the_recorded_commands(
+        recorded, tmp_path):
+    """A regression test for controllers: lockstep replay, bit for bit."""
+    from std_msgs.msg import Float64MultiArray
+    from .graph_helpers import Peer
+    bag, _ = recorded
+    with BagReader(str(bag)) as reader:
+        expected = [deserialize_message(m.data, Float64MultiArray).data[0]
+                    for m in reader.messages(['/effort_controller/commands'])]
+    with lease(next_domain()) as held:
+        graph = Graph(held.domain_id, str(tmp_path))
+        peer = Peer(held.domain_id)
+        try:
+            commands = peer.collect(Float64MultiArray, '/effort_controller/commands')
+            graph.start('controller', ('controller.yaml',))
+            replayer = graph.start('replayer', bag=str(bag), topics=['/joint_states'],
+                                   lockstep_reply='/effort_controller/commands')
+            assert peer.wait_until(lambda: replayer.poll() is not None, 120.0)
+            peer.spin_for(0.5)
+        finally:
+            graph.stop()
+            peer.close()
+    assert replayer.poll() == 0, replayer.log()
+    replayed = [c.data[0] for c in commands]
+    assert len(replayed) == len(expected) == 6001
+    assert replayed == expected  # bit for bit
+
+
+def test_timed_replay_keeps_the_recorded_timing_with_remapping(recorded, tmp_path):
+    from .graph_helpers import Peer
+    bag, _ = recorded
+    with lease(next_domain()) as held:
+        graph = Graph(held.domain_id, str(tmp_path))
+        peer = Peer(held.domain_id)
+        try:
+            states = peer.collect(JointState, '/replayed_states')
+            replayer = graph.start('replayer', bag=str(bag), topics=['/joint_states'],
+                                   remap=['/joint_states=/replayed_states'], rate=4.0,
+                                   start_offset_s=4.0)
+            assert peer.wait_until(lambda: replayer.poll() is not None, 60.0)
+            peer.spin_for(0.3)
+        finally:
+            graph.stop()
+            peer.close()
+    # From 4 s of log time on (the recorder's receive time, a few ms behind the stamps).
+    with BagReader(str(bag)) as reader:
+        logs = [m.log_time_ns for m in reader.messages(['/joint_states'])]
+    expected = [t for t in logs if t >= logs[0] + 4 * 10 ** 9]
+    assert len(states) == len(expected) and 1900 < len(expected) < 2100
+    first = states[0].header.stamp
+    assert abs(first.sec + first.nanosec * 1e-9 - 4.0) < 0.05
