@@ -205,3 +205,30 @@ def test_a_hard_killed_bag_is_readable_after_repair(tmp_path):
     assert info['message_count'] == recovered
     assert info['relative_file_paths'] == ['killed_0.mcap']
     assert os.path.exists(path + '.orig')
+
+
+def test_vectorised_joint_state_decoding_equals_rclpys_deserializer():
+    import numpy as np
+    from furuta_ros.bag.cdr import decode_joint_states
+    rng = np.random.default_rng(4)
+    for frame_id, names in (('', ['arm_joint', 'pendulum_joint']),
+                            ('base_link', ['pendulum_joint', 'arm_joint', 'wheel'])):
+        messages = []
+        for k in range(200):
+            msg = JointState(name=names, position=rng.normal(size=len(names)).tolist(),
+                             velocity=rng.normal(size=len(names)).tolist(),
+                             effort=rng.normal(size=len(names)).tolist())
+            msg.header.frame_id = frame_id
+            msg.header.stamp.sec, msg.header.stamp.nanosec = k, 7 * k
+            messages.append(msg)
+        payloads = [serialize_message(m) for m in messages]
+        stamps, decoded_names, position, velocity, effort = decode_joint_states(payloads)
+        assert decoded_names == names
+        for k in (0, 57, 199):
+            again = deserialize_message(payloads[k], JointState)
+            assert stamps[k] == again.header.stamp.sec * 10 ** 9 + again.header.stamp.nanosec
+            assert position[k].tolist() == list(again.position)
+            assert velocity[k].tolist() == list(again.velocity)
+            assert effort[k].tolist() == list(again.effort)
+    mixed = payloads[:2] + [serialize_message(JointState(name=['a'], position=[1.0]))]
+    assert decode_joint_states(mixed) is None  # several layouts: the caller decodes one by one

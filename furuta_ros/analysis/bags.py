@@ -15,8 +15,9 @@ import os
 
 import numpy as np
 
+from ..bag.cdr import decode_joint_states
 from ..bag.reader import BagError, BagReader
-from ..core.contract import InvalidMessage, state_from_joint_state
+from ..core.contract import ARM_JOINT, InvalidMessage, PENDULUM_JOINT, state_from_joint_state
 from ..core.metrics import empty_metrics, paper_metrics
 
 STATE_TOPIC = '/joint_states'
@@ -59,33 +60,64 @@ def _custom_data(reader):
     return dict(records.get('furuta_ros', {}))
 
 
-def load_bag(bag):
-    """Read a bag's /joint_states into a BagRun; BagError for what a bag must have."""
+def _decode_each(bag, payloads):
+    """Decode message by message (streams whose layout varies); rclpy's deserializer."""
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
+    stamps, states, applied = [], [], []
+    for data in payloads:
+        msg = deserialize_message(data, JointState)
+        try:
+            states.append(state_from_joint_state(msg.name, msg.position, msg.velocity))
+        except InvalidMessage as error:
+            raise BagError(f'{bag}: a {STATE_TOPIC} message breaks the contract: '
+                           f'{error}') from None
+        stamps.append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
+        effort = list(msg.effort)
+        applied.append(effort[:2] if len(effort) >= 2 else [0.0, 0.0])
+    return np.array(stamps, dtype=np.int64), np.array(states), np.array(applied, dtype=float)
+
+
+def _decode_all(bag, payloads):
+    """Decode a stream of one layout at once (furuta_ros.bag.cdr); None if it has several."""
+    decoded = decode_joint_states(payloads)
+    if decoded is None:
+        return None
+    stamps, names, position, velocity, effort = decoded
+    if position.shape[1] != len(names) or velocity.shape[1] != len(names):
+        return None  # the contract's per-message check reports it
+    try:
+        arm, pendulum = names.index(ARM_JOINT), names.index(PENDULUM_JOINT)
+    except ValueError:
+        return None
+    state = np.column_stack([position[:, arm], position[:, pendulum], velocity[:, arm],
+                             velocity[:, pendulum]])
+    if not np.all(np.isfinite(state)):
+        return None
+    applied = (np.column_stack([effort[:, arm], effort[:, pendulum]])
+               if effort.shape[1] == len(names) else np.zeros((len(stamps), 2)))
+    return stamps, state, applied
+
+
+def load_bag(bag):
+    """Read a bag's /joint_states into a BagRun; BagError for what a bag must have."""
     with BagReader(bag) as reader:
         if STATE_TOPIC not in reader.topics:
             raise BagError(f'{bag} has no {STATE_TOPIC} (topics: {sorted(reader.topics)})')
         type_name = reader.topics[STATE_TOPIC][0]
         if type_name != STATE_TYPE:
             raise BagError(f'{bag}: {STATE_TOPIC} is {type_name!r}, not {STATE_TYPE}')
-        stamps, states, applied = [], [], []
-        for message in reader.messages([STATE_TOPIC]):
-            msg = deserialize_message(message.data, JointState)
-            try:
-                state = state_from_joint_state(msg.name, msg.position, msg.velocity)
-            except InvalidMessage as error:
-                raise BagError(f'{bag}: a {STATE_TOPIC} message breaks the contract: '
-                               f'{error}') from None
-            stamps.append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
-            states.append(state)
-            effort = list(msg.effort)
-            applied.append(effort[:2] if len(effort) >= 2 else [0.0, 0.0])
-        if not stamps:
+        # File order is log order for a recorder's bag, and the run is sorted by stamp below;
+        # the mcap library's log-time merge costs twice as much.
+        payloads = [m.data for m in reader.messages([STATE_TOPIC], log_time_order=False)]
+        if not payloads:
             raise BagError(f'{bag}: {STATE_TOPIC} holds no messages')
-        stamps = np.array(stamps, dtype=np.int64)
-        return BagRun(bag=bag, t=(stamps - stamps[0]) * 1e-9, state=np.array(states),
-                      applied=np.array(applied, dtype=float), custom=_custom_data(reader),
+        decoded = _decode_all(bag, payloads) or _decode_each(bag, payloads)
+        stamps, state, applied = decoded
+        order = np.argsort(stamps, kind='stable')
+        stamps, state, applied = stamps[order], state[order], applied[order]
+        return BagRun(bag=bag, t=(stamps - stamps[0]) * 1e-9, state=state, applied=applied,
+                      custom=_custom_data(reader),
                       counts={t: c for t, (_, c) in reader.topics.items()})
 
 

@@ -82,8 +82,8 @@ class BagReader:
         """Return the summary's channels by id."""
         return self.summary.channels
 
-    def messages(self, topics=None):
-        """Yield BagMessages in log-time order, optionally only of ``topics``."""
+    def messages(self, topics=None, log_time_order=True):
+        """Yield BagMessages (in log-time order, or file order), optionally only of topics."""
         wanted = set(topics) if topics else None
         if wanted:
             missing = sorted(wanted - set(self.topics))
@@ -92,7 +92,7 @@ class BagReader:
                                f'{sorted(self.topics)}')
         try:
             for schema, channel, message in self._reader.iter_messages(
-                    topics=list(wanted) if wanted else None, log_time_order=True):
+                    topics=list(wanted) if wanted else None, log_time_order=log_time_order):
                 yield BagMessage(channel.topic, schema.name if schema else '', message.data,
                                  message.log_time, message.publish_time)
         except (McapError, EOFError) as error:
