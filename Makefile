@@ -6,7 +6,7 @@ OUT ?= out
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench bench-graph lint clean
+.PHONY: demo test bench bench-graph bench-bag lint clean
 
 $(STAMP): requirements.txt requirements-test.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,9 @@ bench: $(STAMP)
 
 bench-graph: $(STAMP)
 	$(PY) bench/bench_graph.py --seconds 10 --steps 5000
+
+bench-bag: $(STAMP)
+	$(PY) bench/bench_bag.py
 
 lint: $(STAMP)
 	$(PY) -m flake8 furuta_ros test bench setup.py

@@ -60,6 +60,10 @@ def test_round_trip_through_our_reader(tmp_path, writer_class):
                                      ('std_msgs/msg/Float64MultiArray', 2500)}
         states = list(reader.messages(['/joint_states']))
         assert len(states) == 2500
+        # The chunk-scanning fast path and the mcap library agree, message for message.
+        assert reader.payloads('/joint_states') == [m.data for m in states]
+        matrix = reader.payload_matrix('/joint_states')
+        assert [row.tobytes() for row in matrix] == [m.data for m in states]
         again = deserialize_message(states[1234].data, JointState)
         assert list(again.position) == [1.234, 0.5] and again.header.stamp.nanosec == 234000000
         assert states[7].log_time_ns == 10 ** 9 + 7 * 10 ** 6
@@ -133,6 +137,7 @@ def test_our_reader_opens_a_bag_written_by_an_independent_writer(tmp_path):
             writer.write(connection, k * 1000000, store.serialize_cdr(msg, msg.__msgtype__))
     with BagReader(str(bag)) as reader:
         assert reader.topics['/joint_states'] == ('sensor_msgs/msg/JointState', 50)
+        assert reader.payloads('/joint_states') == [m.data for m in reader.messages()]
         last = list(reader.messages())[-1]
         assert deserialize_message(last.data, JointState).position[1] == pytest.approx(0.49)
 
@@ -232,3 +237,14 @@ def test_vectorised_joint_state_decoding_equals_rclpys_deserializer():
             assert effort[k].tolist() == list(again.effort)
     mixed = payloads[:2] + [serialize_message(JointState(name=['a'], position=[1.0]))]
     assert decode_joint_states(mixed) is None  # several layouts: the caller decodes one by one
+
+
+def test_payload_matrix_declines_a_stream_of_several_sizes(tmp_path):
+    writer = BagWriter(str(tmp_path / 'mixed'))
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+    for k, names in enumerate((['a'], ['a', 'b'], ['a'])):
+        writer.write('/joint_states', serialize_message(JointState(name=names)), k)
+    writer.close()
+    with BagReader(str(tmp_path / 'mixed')) as reader:
+        assert reader.payload_matrix('/joint_states') is None
+        assert len(reader.payloads('/joint_states')) == 3

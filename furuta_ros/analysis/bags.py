@@ -107,12 +107,15 @@ def load_bag(bag):
         type_name = reader.topics[STATE_TOPIC][0]
         if type_name != STATE_TYPE:
             raise BagError(f'{bag}: {STATE_TOPIC} is {type_name!r}, not {STATE_TYPE}')
-        # File order is log order for a recorder's bag, and the run is sorted by stamp below;
-        # the mcap library's log-time merge costs twice as much.
-        payloads = [m.data for m in reader.messages([STATE_TOPIC], log_time_order=False)]
-        if not payloads:
-            raise BagError(f'{bag}: {STATE_TOPIC} holds no messages')
-        decoded = _decode_all(bag, payloads) or _decode_each(bag, payloads)
+        # File order (the run is sorted by stamp below), straight out of the chunks: as one
+        # byte matrix where the stream has one message size, else message by message.
+        matrix = reader.payload_matrix(STATE_TOPIC)
+        decoded = _decode_all(bag, matrix) if matrix is not None and len(matrix) else None
+        if decoded is None:
+            payloads = reader.payloads(STATE_TOPIC)
+            if not payloads:
+                raise BagError(f'{bag}: {STATE_TOPIC} holds no messages')
+            decoded = _decode_all(bag, payloads) or _decode_each(bag, payloads)
         stamps, state, applied = decoded
         order = np.argsort(stamps, kind='stable')
         stamps, state, applied = stamps[order], state[order], applied[order]

@@ -6,10 +6,31 @@ Yields serialized CDR messages with their topic, type and times; decoding is the
 
 from dataclasses import dataclass
 import os
+import struct
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+import numpy as np
 import yaml
+
+
+_OP_CHUNK, _OP_MESSAGE = 0x06, 0x05
+_U16 = struct.Struct('<H').unpack_from
+_U32 = struct.Struct('<I').unpack_from
+_U64 = struct.Struct('<Q').unpack_from
+
+
+def _pick_messages(records, channels, out):
+    """Append the data of the Message records of ``channels`` found in a chunk's records."""
+    position, end = 0, len(records)
+    while position + 9 <= end:
+        opcode = records[position]
+        length = _U64(records, position + 1)[0]
+        start = position + 9
+        # Message: channel id (u16), sequence (u32), log time, publish time (u64), data.
+        if opcode == _OP_MESSAGE and _U16(records, start)[0] in channels:
+            out.append(records[start + 22:start + length])
+        position = start + length
 
 
 class BagError(ValueError):
@@ -97,6 +118,90 @@ class BagReader:
                                  message.log_time, message.publish_time)
         except (McapError, EOFError) as error:
             raise BagError(f'{self.path}: {error}') from None
+
+    def payloads(self, topic):
+        """
+        Return the serialized messages of one topic, in file order, as a list of bytes.
+
+        The fast path of the analysis: it reads each chunk once and picks the topic's Message
+        records out of it by their channel id, without building a record object for every
+        message of every topic (the mcap library's iterator does, at ~10 us each).
+        """
+        channels = {cid for cid, c in self.summary.channels.items() if c.topic == topic}
+        if not channels:
+            raise BagError(f'{self.path} has no topic {topic!r}; it has {sorted(self.topics)}')
+        out = []
+        for index in sorted(self.summary.chunk_indexes, key=lambda ci: ci.chunk_start_offset):
+            records = self._chunk_records(index)
+            _pick_messages(records, channels, out)
+        return out
+
+    def payload_matrix(self, topic):
+        """
+        Return one topic's serialized messages as an (N, size) uint8 array, or None.
+
+        The fastest path: each chunk's message index gives the offsets of the topic's records,
+        and when every message has the same size (a recorded JointState stream does) they are
+        gathered with one numpy index, no Python object per message. None when the sizes
+        differ or the file has no message index (use ``payloads``).
+        """
+        channels = {cid for cid, c in self.summary.channels.items() if c.topic == topic}
+        if not channels:
+            raise BagError(f'{self.path} has no topic {topic!r}; it has {sorted(self.topics)}')
+        blocks = []
+        for index in sorted(self.summary.chunk_indexes, key=lambda ci: ci.chunk_start_offset):
+            if not index.message_index_offsets:
+                return None  # a file written without message indexes
+            offsets = [self._message_offsets(index.message_index_offsets[c])
+                       for c in channels if c in index.message_index_offsets]
+            if not offsets:
+                continue  # no message of this topic in this chunk
+            starts = np.sort(np.concatenate(offsets))
+            records = np.frombuffer(self._chunk_records(index), dtype=np.uint8)
+            length_bytes = records[starts[:, None] + 1 + np.arange(8)]
+            lengths = length_bytes.copy().view('<u8')[:, 0]
+            if np.any(lengths != lengths[0]) or (blocks and lengths[0] != blocks[0].shape[1]
+                                                 + 22):
+                return None
+            size = int(lengths[0]) - 22
+            blocks.append(records[starts[:, None] + 9 + 22 + np.arange(size)])
+        if not blocks:
+            return np.zeros((0, 0), dtype=np.uint8)
+        return np.concatenate(blocks)
+
+    def _message_offsets(self, file_offset):
+        """Return the record offsets (in its chunk) listed by one MessageIndex record."""
+        self._stream.seek(file_offset)
+        head = self._stream.read(9)
+        body = self._stream.read(_U64(head, 1)[0])
+        # MessageIndex: channel id (u16), entries (u32 byte length, then (log time, offset)).
+        size = _U32(body, 2)[0]
+        entries = np.frombuffer(body[6:6 + size], dtype='<u8').reshape(-1, 2)
+        return entries[:, 1].astype(np.int64)
+
+    def _chunk_records(self, index):
+        self._stream.seek(index.chunk_start_offset)
+        head = self._stream.read(9)
+        if len(head) < 9 or head[0] != _OP_CHUNK:
+            raise BagError(f'{self.path}: no chunk at offset {index.chunk_start_offset}')
+        body = self._stream.read(_U64(head, 1)[0])
+        # Chunk: start, end (u64), uncompressed size (u64), crc (u32), compression (string),
+        # records (u64-prefixed bytes).
+        name_length = _U32(body, 28)[0]
+        compression = body[32:32 + name_length].decode()
+        offset = 32 + name_length
+        size = _U64(body, offset)[0]
+        records = body[offset + 8:offset + 8 + size]
+        if compression == 'zstd':
+            import zstandard
+            records = zstandard.ZstdDecompressor().decompress(
+                records, max_output_size=_U64(body, 16)[0])
+        elif compression == 'lz4':
+            import lz4.frame
+            records = lz4.frame.decompress(records)
+        elif compression:
+            raise BagError(f'{self.path}: unknown chunk compression {compression!r}')
+        return records
 
     def close(self):
         """Close the file."""

@@ -1,8 +1,11 @@
 """
 recorder: records topics as serialized CDR into an MCAP bag in rosbag2's Jazzy layout.
 
-Subscriptions are ``raw=True`` (no deserialize-serialize round trip); the file is written by a
-writer thread behind a queue (furuta_ros.bag.writer.QueuedBagWriter), because closing a chunk
+Subscriptions are ``raw=True`` (no deserialize-serialize round trip), and are drained in
+batches: every ``poll_period_s`` the node takes every waiting message of every subscription
+(rclpy's ``take_message``) instead of paying an executor dispatch for each one, which cost about
+100 us a message here, 40 % of a core at the contract's 3 kHz of messages. The file is written by
+a writer thread behind a queue (furuta_ros.bag.writer.QueuedBagWriter), because closing a chunk
 stalls for milliseconds. Log time = receive time on the node clock (sim time under
 ``use_sim_time``), publish time = the message's source timestamp, as rosbag2 records them.
 
@@ -14,10 +17,10 @@ cleanly; after a SIGKILL, ``furuta-ros bag repair`` recovers every complete chun
 """
 
 from datetime import datetime
-from functools import partial
 import importlib
 import time
 
+import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -77,9 +80,7 @@ class Recorder(Node):
                 ('topics', DEFAULT_TOPICS, 'topics to record'),
                 ('output', '', 'bag directory to create; default furuta_bag_<date>_<time>'),
                 ('discovery_period_s', 0.2, 'how often topics of unknown type are looked up'),
-                ('executor', 'events', 'events: fast, publish time = receive time (its '
-                                       '(msg, info) callbacks crash in rclpy 7.1.6); single: '
-                                       'publish time = source timestamp, slower'),
+                ('poll_period_s', 0.01, 'how often the subscriptions are drained'),
                 ('stop_after_idle_s', 0.0, 'close the bag and exit once no message has '
                                            'arrived for this long (wall time); 0: never'),
                 ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
@@ -90,7 +91,9 @@ class Recorder(Node):
         reject_undeclared(self)
         values = parameter_values(self, names)
         self.output = values['output'] or datetime.now().strftime('furuta_bag_%Y%m%d_%H%M%S')
-        self.executor_kind = values['executor']
+        self.poll_period_s = values['poll_period_s']
+        self.discovery_period_s = values['discovery_period_s']
+        self._drained = []
         custom = dict(entry.split('=', 1) for entry in values['custom_data'] if '=' in entry)
         self.writer = QueuedBagWriter(self.output, custom_data=custom)
         self.counts = {}
@@ -101,7 +104,6 @@ class Recorder(Node):
                 self._subscribe(topic, CONTRACT_TYPES[topic], RECORD_QOS)
             else:
                 self._pending.append(topic)
-        self.create_timer(values['discovery_period_s'], self._discover)
         self.stop_after_idle_s = values['stop_after_idle_s']
         self._last_message = None
         self._finished = False
@@ -109,10 +111,10 @@ class Recorder(Node):
 
     def _subscribe(self, topic, type_name, qos):
         self.counts[topic] = 0
-        callback = (partial(self._on_message_info, topic, type_name)
-                    if self.executor_kind == 'single' else
-                    partial(self._on_message, topic, type_name))
-        self.create_subscription(message_class(type_name), topic, callback, qos, raw=True)
+        # The callback never runs: drive() takes the messages itself.
+        subscription = self.create_subscription(message_class(type_name), topic,
+                                                lambda _msg: None, qos, raw=True)
+        self._drained.append((topic, type_name, subscription))
 
     def finished(self):
         """Return True once idle for stop_after_idle_s after the first message."""
@@ -145,20 +147,40 @@ class Recorder(Node):
         self.writer.add_topic(topic, type_name, profiles, type_hash)
         self._registered.add(topic)
 
-    def _on_message(self, topic, type_name, data):
-        if topic not in self._registered:
-            self._register(topic, type_name)
-        self._last_message = time.monotonic()
-        self.counts[topic] += 1
-        self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+    def drive(self, _executor):
+        """Drain the subscriptions every poll_period_s until shutdown or idle (runtime.spin)."""
+        sim_time = self.get_parameter('use_sim_time').value
+        next_discovery = 0.0
+        while rclpy.ok(context=self.context) and not self.finished():
+            if not self._take_all(sim_time):
+                time.sleep(self.poll_period_s)
+            if self._pending and time.monotonic() >= next_discovery:
+                self._discover()
+                next_discovery = time.monotonic() + self.discovery_period_s
 
-    def _on_message_info(self, topic, type_name, data, info):
-        if topic not in self._registered:
-            self._register(topic, type_name)
-        self._last_message = time.monotonic()
-        self.counts[topic] += 1
-        self.writer.write(topic, data, self.get_clock().now().nanoseconds,
-                          info.get('source_timestamp'))
+    def _take_all(self, sim_time):
+        """Take every waiting message; return how many."""
+        taken = 0
+        clock = self.get_clock()
+        for topic, type_name, subscription in self._drained:
+            with subscription.handle:
+                while True:
+                    result = subscription.handle.take_message(subscription.msg_type, True)
+                    if result is None:
+                        break
+                    data, info = result
+                    if topic not in self._registered:
+                        self._register(topic, type_name)
+                    # Log time = receive time: the node clock under sim time, else the
+                    # middleware's own receive stamp (what rosbag2 calls recv_timestamp).
+                    log_ns = (clock.now().nanoseconds if sim_time
+                              else info.get('received_timestamp') or clock.now().nanoseconds)
+                    self.writer.write(topic, data, log_ns, info.get('source_timestamp'))
+                    self.counts[topic] += 1
+                    taken += 1
+        if taken:
+            self._last_message = time.monotonic()
+        return taken
 
     def close(self):
         """Close the bag: queued messages, summary, metadata.yaml."""
