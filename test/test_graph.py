@@ -210,13 +210,18 @@ def test_plant_reset_service_returns_to_the_initial_state(graph, peer):
 
 def test_nodes_started_without_arguments_run_the_default_scenario(graph, peer):
     """As `ros2 run` starts them: default reading, q1 = 30 deg, dual_ann, realtime."""
-    graph.start('controller')
-    graph.start('disturbance_injector')
-    graph.start('plant_simulator')
     states = peer.collect(JointState, '/joint_states')
+    graph.start('controller')
+    # The plant starts once one subscriber is on /joint_states: let that be the controller.
+    assert peer.wait_until(
+        lambda: peer.node.count_publishers('/effort_controller/commands') > 0, 60.0)
+    graph.start('disturbance_injector')
+    plant = graph.start('plant_simulator')
     assert peer.wait_until(lambda: len(states) > 3000, 60.0)
-    first = states[0]
-    assert list(first.name) == ['arm_joint', 'pendulum_joint']
-    assert first.position[1] == pytest.approx(math.radians(30.0), abs=1e-3)
+    assert list(states[0].name) == ['arm_joint', 'pendulum_joint']
+    # The plant starts once the controller subscribes; this peer may match a little later.
+    assert 'reading pendulum_length' in plant.log()
+    assert 'start q = [0.0000, 0.5236] rad' in plant.log()  # q1 = 30 deg
+    assert 'realtime at 1000 Hz' in plant.log()
     assert abs(states[-1].position[1]) < math.radians(2.0)  # caught and balanced
     assert all(process.poll() is None for process in graph.processes)

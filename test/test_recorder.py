@@ -74,7 +74,7 @@ def _record_then(sig, tmp_path):
     with lease(next_domain()) as held:
         graph = Graph(held.domain_id, str(tmp_path))
         try:
-            recorder = graph.start('recorder', output=str(bag))
+            recorder = graph.start('recorder', output=str(bag), chunk_size_kib=64)
             graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0,
                         initial_positions_rad=[0.0, 3.14159])
             time.sleep(6.0)

@@ -26,6 +26,7 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -267,6 +268,9 @@ class PlantSimulator(Node):
             else:
                 self._run_realtime(spin_once)
             wall = time.monotonic() - self._loop_started
+            # A RELIABLE writer that exits takes what readers have not acknowledged with it:
+            # the recorder must get the last states too.
+            self.state_pub.wait_for_all_acked(Duration(seconds=5.0))
             self.get_logger().info('done: ' + ', '.join(
                 f'{k}={v:.9g}' for k, v in self.run_summary(wall).items()))
         except Exception as error:  # noqa: B902 - a dead loop must be visible, not silent

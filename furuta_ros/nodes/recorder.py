@@ -18,6 +18,7 @@ cleanly; after a SIGKILL, ``furuta-ros bag repair`` recovers every complete chun
 
 from datetime import datetime
 import importlib
+import struct
 import time
 
 import rclpy
@@ -37,6 +38,7 @@ CONTRACT_TYPES = {
     '/clock': 'rosgraph_msgs/msg/Clock',
 }
 DEFAULT_TOPICS = list(CONTRACT_TYPES)
+_CLOCK = struct.Struct('<iI')
 
 
 def message_class(type_name):
@@ -81,8 +83,11 @@ class Recorder(Node):
                 ('output', '', 'bag directory to create; default furuta_bag_<date>_<time>'),
                 ('discovery_period_s', 0.2, 'how often topics of unknown type are looked up'),
                 ('poll_period_s', 0.01, 'how often the subscriptions are drained'),
-                ('stop_after_idle_s', 0.0, 'close the bag and exit once no message has '
-                                           'arrived for this long (wall time); 0: never'),
+                ('chunk_size_kib', 768, 'MCAP chunk size (rosbag2 default 768 KiB); what a '
+                                        'SIGKILL can lose at most'),
+                ('stop_after_idle_s', 0.0, 'close the bag and exit once the first topic of '
+                                           '`topics` has started and no message has arrived '
+                                           'for this long (wall time); 0: never'),
                 ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
                                       '(furuta-ros run writes scenario, controller, mode, '
                                       'reading)')):
@@ -95,10 +100,18 @@ class Recorder(Node):
         self.discovery_period_s = values['discovery_period_s']
         self._drained = []
         custom = dict(entry.split('=', 1) for entry in values['custom_data'] if '=' in entry)
-        self.writer = QueuedBagWriter(self.output, custom_data=custom)
+        self.writer = QueuedBagWriter(self.output, chunk_size=1024 * values['chunk_size_kib'],
+                                      custom_data=custom)
         self.counts = {}
         self._registered = set()
         self._pending = []
+        self._sim_time = self.get_parameter('use_sim_time').value
+        self._sim_now_ns = 0
+        self._record_clock = '/clock' in values['topics']
+        if self._sim_time and not self._record_clock:
+            # Nothing spins this node's executor, so its TimeSource never sees /clock: the
+            # recorder follows sim time from the /clock messages it takes itself.
+            self._subscribe('/clock', CONTRACT_TYPES['/clock'], RECORD_QOS)
         for topic in values['topics']:
             if topic in CONTRACT_TYPES:
                 self._subscribe(topic, CONTRACT_TYPES[topic], RECORD_QOS)
@@ -107,18 +120,22 @@ class Recorder(Node):
         self.stop_after_idle_s = values['stop_after_idle_s']
         self._last_message = None
         self._finished = False
+        self._main_topic = values['topics'][0] if values['topics'] else None
+        self._armed = False
         self.get_logger().info(f'recording {len(values["topics"])} topics into {self.output}')
 
     def _subscribe(self, topic, type_name, qos):
         self.counts[topic] = 0
-        # The callback never runs: drive() takes the messages itself.
+        # The callback never runs: drive() takes the messages itself, /clock first.
         subscription = self.create_subscription(message_class(type_name), topic,
                                                 lambda _msg: None, qos, raw=True)
         self._drained.append((topic, type_name, subscription))
+        self._drained.sort(key=lambda entry: entry[0] != '/clock')
 
     def finished(self):
-        """Return True once idle for stop_after_idle_s after the first message."""
-        if self.stop_after_idle_s > 0.0 and self._last_message is not None and (
+        """Return True once idle for stop_after_idle_s after the main stream has started."""
+        # Armed by the first topic only: a plant's diagnostics arrive before its loop starts.
+        if self.stop_after_idle_s > 0.0 and self._armed and self._last_message is not None and (
                 time.monotonic() - self._last_message > self.stop_after_idle_s):
             if not self._finished:
                 self._finished = True
@@ -149,10 +166,9 @@ class Recorder(Node):
 
     def drive(self, _executor):
         """Drain the subscriptions every poll_period_s until shutdown or idle (runtime.spin)."""
-        sim_time = self.get_parameter('use_sim_time').value
         next_discovery = 0.0
         while rclpy.ok(context=self.context) and not self.finished():
-            if not self._take_all(sim_time):
+            if not self._take_all(self._sim_time):
                 time.sleep(self.poll_period_s)
             if self._pending and time.monotonic() >= next_discovery:
                 self._discover()
@@ -169,15 +185,22 @@ class Recorder(Node):
                     if result is None:
                         break
                     data, info = result
+                    if topic == '/clock':
+                        # rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec.
+                        sec, nanosec = _CLOCK.unpack_from(data, 4)
+                        self._sim_now_ns = sec * 1_000_000_000 + nanosec
+                        if not self._record_clock:
+                            continue
                     if topic not in self._registered:
                         self._register(topic, type_name)
-                    # Log time = receive time: the node clock under sim time, else the
+                    # Log time = receive time: sim time under use_sim_time, else the
                     # middleware's own receive stamp (what rosbag2 calls recv_timestamp).
-                    log_ns = (clock.now().nanoseconds if sim_time
+                    log_ns = (self._sim_now_ns if sim_time
                               else info.get('received_timestamp') or clock.now().nanoseconds)
                     self.writer.write(topic, data, log_ns, info.get('source_timestamp'))
                     self.counts[topic] += 1
                     taken += 1
+                    self._armed = self._armed or topic == self._main_topic
         if taken:
             self._last_message = time.monotonic()
         return taken

@@ -308,9 +308,9 @@ def _wait_for_peers(collector, processes, timeout_s):
         if (all(collector.publishers(topic) > 0 for topic in wanted)
                 and all(collector.recorder_subscribes(topic) for topic in recorded)):
             if recorded:
-                # Its readers are on the graph; give the writers a moment to match them, so
-                # the first message of every topic is in the bag.
-                collector.spin_for(0.5)
+                # Its readers are on the graph; give the writers time to match them, so the
+                # first message of every topic is in the bag (a loaded machine is slow here).
+                collector.spin_for(1.5)
             return
         if any(p.poll() is not None for p in processes.values()):
             return

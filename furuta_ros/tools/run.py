@@ -99,7 +99,7 @@ def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=Non
         # still had to take from DDS when the plant finished is then in the bag.
         nodes.insert(0, NodeSpec('recorder', (), {'output': os.path.abspath(record),
                                                   'use_sim_time': lockstep,
-                                                  'stop_after_idle_s': 1.0,
+                                                  'stop_after_idle_s': 3.0,
                                                   'custom_data': custom}))
     return nodes
 
