@@ -11,6 +11,7 @@ plant_simulator:
     command_timeout_s: 0.05     # watchdog (realtime); lockstep waits this long, wall time
     duration_s: 0.0             # 0: run until shut down
     peer_timeout_s: 30.0
+    wait_for_controller: true   # and once a controller publishes commands and reads states
     wait_for_subscribers: 1     # start once this many /joint_states subscribers are matched
     stats_period_s: 1.0
     publish_clock: false        # always on in lockstep

@@ -115,6 +115,7 @@ def test_controller_rejects_malformed_states_and_keeps_running(graph, peer):
 
 def test_plant_rejects_bad_commands_and_disturbances(graph, peer):
     plant = graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0,
+                        wait_for_controller=False,
                         initial_positions_rad=[0.0, math.pi])  # hanging: stays finite
     states = peer.collect(JointState, '/joint_states')
     commands = peer.node.create_publisher(Float64MultiArray, '/effort_controller/commands', 10)
@@ -197,7 +198,8 @@ def test_gains_change_at_runtime_and_bad_values_are_refused(graph, peer):
 
 
 def test_plant_reset_service_returns_to_the_initial_state(graph, peer):
-    graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0)
+    graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0,
+                wait_for_controller=False)
     states = peer.collect(JointState, '/joint_states')
     assert peer.wait_until(lambda: len(states) > 300)  # falling with zero torque
     assert abs(states[-1].position[1]) > math.radians(31.0)
@@ -212,13 +214,17 @@ def test_nodes_started_without_arguments_run_the_default_scenario(graph, peer):
     """As `ros2 run` starts them: default reading, q1 = 30 deg, dual_ann, realtime."""
     states = peer.collect(JointState, '/joint_states')
     graph.start('controller')
-    # The plant starts once one subscriber is on /joint_states: let that be the controller.
     assert peer.wait_until(
         lambda: peer.node.count_publishers('/effort_controller/commands') > 0, 60.0)
     graph.start('disturbance_injector')
     plant = graph.start('plant_simulator')
     assert peer.wait_until(lambda: len(states) > 3000, 60.0)
     assert list(states[0].name) == ['arm_joint', 'pendulum_joint']
+    # Up to the default pulse at 5 s (the plant echoes it in effort[1]); this peer may have
+    # matched seconds after the plant started, so the window is found, not assumed.
+    pulse = next((i for i, s in enumerate(states) if s.effort[1] != 0.0), len(states))
+    assert pulse > 500
+    states = states[:pulse]
     # The plant starts once the controller subscribes; this peer may match a little later.
     assert 'reading pendulum_length' in plant.log()
     assert 'start q = [0.0000, 0.5236] rad' in plant.log()  # q1 = 30 deg

@@ -76,7 +76,7 @@ def _record_then(sig, tmp_path):
         try:
             recorder = graph.start('recorder', output=str(bag), chunk_size_kib=64)
             graph.start('plant_simulator', wait_for_subscribers=1, command_timeout_s=5.0,
-                        initial_positions_rad=[0.0, 3.14159])
+                        wait_for_controller=False, initial_positions_rad=[0.0, 3.14159])
             time.sleep(6.0)
             recorder.popen.send_signal(sig)
             code = recorder.popen.wait(timeout=20)

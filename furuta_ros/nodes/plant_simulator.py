@@ -81,6 +81,7 @@ class PlantSimulator(Node):
         self.duration_ns = int(1e9 * require_float(values, 'duration_s', 0.0))
         self.peer_timeout_s = require_float(values, 'peer_timeout_s', 0.0)
         self.wait_for_subscribers = require_int(values, 'wait_for_subscribers', 0, 1000)
+        self.wait_for_controller = bool(values['wait_for_controller'])
         stats_period = require_float(values, 'stats_period_s', 0.01)
         positions = values['initial_positions_rad']
         velocities = values['initial_velocities_radps']
@@ -146,6 +147,8 @@ class PlantSimulator(Node):
             'to wait for the command of a state (wall time)')
         add('duration_s', 0.0, 'stop after this much plant time; 0 runs until shut down')
         add('peer_timeout_s', 30.0, 'wait at most this long for the peers before starting')
+        add('wait_for_controller', True,
+            'also wait (peer_timeout_s at most) for a publisher of commands before starting')
         add('wait_for_subscribers', 1,
             'start once this many /joint_states subscribers are matched (lockstep also waits '
             'for a command publisher); 0 starts at once')
@@ -270,7 +273,8 @@ class PlantSimulator(Node):
             wall = time.monotonic() - self._loop_started
             # A RELIABLE writer that exits takes what readers have not acknowledged with it:
             # the recorder must get the last states too.
-            self.state_pub.wait_for_all_acked(Duration(seconds=5.0))
+            if rclpy.ok(context=self.context):
+                self.state_pub.wait_for_all_acked(Duration(seconds=5.0))
             self.get_logger().info('done: ' + ', '.join(
                 f'{k}={v:.9g}' for k, v in self.run_summary(wall).items()))
         except Exception as error:  # noqa: B902 - a dead loop must be visible, not silent
@@ -283,7 +287,9 @@ class PlantSimulator(Node):
         return not self._stop and rclpy.ok(context=self.context)
 
     def _run_realtime(self, spin_once):
-        self._wait_for_peers(spin_once, need_controller=False)
+        # Any subscriber (a viewer, a recorder) could satisfy wait_for_subscribers before the
+        # controller's reader has matched: by default the plant also waits for a controller.
+        self._wait_for_peers(spin_once, need_controller=self.wait_for_controller)
         self._loop_started = time.monotonic()
         period = self.period_ns
         clock = self.get_clock()
@@ -318,8 +324,11 @@ class PlantSimulator(Node):
         """Wait (``peer_timeout_s`` at most) for the subscribers and, if asked, a controller."""
         deadline = time.monotonic() + self.peer_timeout_s
         while self._running() and time.monotonic() < deadline:
-            if (self.count_subscribers(STATE_TOPIC) >= self.wait_for_subscribers
-                    and (not need_controller or self.count_publishers(COMMAND_TOPIC) > 0)):
+            controller_ready = not need_controller or (
+                self.count_publishers(COMMAND_TOPIC) > 0
+                and self._controller_reads_states())
+            if (self.state_pub.get_subscription_count() >= self.wait_for_subscribers
+                    and controller_ready):
                 if self.wait_for_subscribers or need_controller:
                     end = time.monotonic() + 0.2  # let discovery complete on both sides
                     while time.monotonic() < end:
@@ -330,6 +339,11 @@ class PlantSimulator(Node):
             f'started without its peers: {self.count_subscribers(STATE_TOPIC)} subscribers, '
             f'{self.count_publishers(COMMAND_TOPIC)} command publishers')
         return False
+
+    def _controller_reads_states(self):
+        """Return True once a node named controller subscribes to /joint_states."""
+        return any(info.node_name == 'controller'
+                   for info in self.get_subscriptions_info_by_topic(STATE_TOPIC))
 
     def _run_lockstep(self, spin_once):
         self._wait_for_peers(spin_once, need_controller=True)

@@ -15,6 +15,7 @@ it recorded, bit for bit where the maths is deterministic: a regression test for
 
 import time
 
+import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -105,8 +106,9 @@ class Replayer(Node):
             if not self.values['loop'] or self._done:
                 break
         # A RELIABLE writer that exits takes what readers have not acknowledged with it.
-        for publisher in self.replay_pubs.values():
-            publisher.wait_for_all_acked(Duration(seconds=5.0))
+        if rclpy.ok(context=self.context):
+            for publisher in self.replay_pubs.values():
+                publisher.wait_for_all_acked(Duration(seconds=5.0))
         self.get_logger().info(f'replayed {self.published} messages')
         self._done = True
 
