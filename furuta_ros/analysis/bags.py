@@ -10,7 +10,6 @@ them), the same run is simulated offline and shown beside it, with the paper's n
 import csv
 from dataclasses import dataclass, field
 import json
-import math
 import os
 
 import numpy as np
@@ -18,11 +17,10 @@ import numpy as np
 from ..bag.cdr import decode_joint_states
 from ..bag.reader import BagError, BagReader
 from ..core.contract import ARM_JOINT, InvalidMessage, PENDULUM_JOINT, state_from_joint_state
-from ..core.metrics import empty_metrics, paper_metrics
+from ..core.metrics import run_outcome
 
 STATE_TOPIC = '/joint_states'
 STATE_TYPE = 'sensor_msgs/msg/JointState'
-FALL_LIMIT_RAD = math.pi / 2.0
 
 
 @dataclass
@@ -126,10 +124,7 @@ def load_bag(bag):
 
 def run_metrics(run):
     """Return (fell, fall time, metrics) of a BagRun, as the offline experiments define them."""
-    beyond = np.nonzero(np.abs(run.state[:, 1]) > FALL_LIMIT_RAD)[0]
-    if beyond.size:
-        return True, float(run.t[beyond[0]]), empty_metrics()
-    return False, None, paper_metrics(run.t, run.state[:, 0], run.state[:, 1], run.u)
+    return run_outcome(run.t, run.state[:, 0], run.state[:, 1], run.u)
 
 
 def offline_counterpart(run):

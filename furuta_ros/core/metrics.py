@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 SETTLING_BAND = 0.02
+FALL_LIMIT_RAD = math.pi / 2.0  # |q1| beyond this counts as fallen (the paper's upper half)
 
 
 def max_abs_in_window(t, y, t_start, t_end):
@@ -115,3 +116,18 @@ def empty_metrics():
     fields = dict.fromkeys(METRIC_FIELDS)
     fields['arm_drift_deg_s'] = None
     return fields
+
+
+def run_outcome(t, q0, q1, u, fall_limit_rad=FALL_LIMIT_RAD):
+    """
+    Return (fell, fall time, metrics) of a recorded run: numbers only for a run that stayed up.
+
+    The rule the offline simulator applies while it runs, applied afterwards to a record.
+    """
+    beyond = np.nonzero(np.abs(np.asarray(q1)) > fall_limit_rad)[0]
+    if beyond.size:
+        return True, float(t[beyond[0]]), empty_metrics()
+    n = min(len(t), len(u))
+    if n < 2:
+        return False, None, empty_metrics()
+    return False, None, paper_metrics(t[:n], q0[:n], q1[:n], u[:n])

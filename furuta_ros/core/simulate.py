@@ -14,6 +14,7 @@ import numpy as np
 
 from . import disturbance
 from .contract import JOINT_NAMES
+from .metrics import FALL_LIMIT_RAD
 from .plant import DEFAULT_PLANT_FILE, PlantParams, rk4_step
 
 JOINTS = JOINT_NAMES
@@ -67,7 +68,7 @@ class Scenario:
     substeps: int = 1
     initial_state: tuple = (0.0, math.radians(30.0), 0.0, 0.0)
     disturbances: tuple = ()
-    fall_limit_rad: float = math.pi / 2.0
+    fall_limit_rad: float = FALL_LIMIT_RAD
     plant_files: tuple = (DEFAULT_PLANT_FILE,)
 
     def plant(self):

@@ -8,56 +8,60 @@ sample keeps a depth of 1.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+_RELIABLE, _BEST_EFFORT = ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT
+_VOLATILE, _LATCHED = DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL
+
+
+def keep_last(depth, reliability=_RELIABLE, durability=_VOLATILE):
+    """Return a KEEP_LAST profile (every profile of the project is one)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=durability)
+
+
 # /joint_states from the plant or the driver. RELIABLE: the recorder must lose nothing and a
 # lockstep controller must see every state. KEEP_LAST 2000 (2 s at 1 kHz): a RELIABLE writer
 # overwrites samples a reader has not acknowledged once its history is full, so the history
 # must cover the longest stall of a reader (a recorder closing a chunk), without ever blocking
 # the 1 kHz loop as KEEP_ALL would.
-STATE_PUBLISHER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+STATE_PUBLISHER = keep_last(2000)
 
 # The controller's subscription to /joint_states. RELIABLE (lockstep needs every state), depth
 # 1: a state that waits behind a newer one is stale for control, so the newest wins.
-STATE_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
+STATE_CONTROL = keep_last(1)
 
 # /effort_controller/commands. RELIABLE, deep for the same reason, so the recorder sees every
 # command; the plant keeps the newest only (depth 1): the motor applies the latest command
 # (zero-order hold).
-COMMAND_PUBLISHER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                               reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE)
-COMMAND_PLANT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
+COMMAND_PUBLISHER = keep_last(2000)
+COMMAND_PLANT = keep_last(1)
 
 # /disturbance: events published ahead of their time. The injector's writer is RELIABLE and
 # TRANSIENT_LOCAL with a deep history, so a TRANSIENT_LOCAL reader that joins late (a recorder
 # asking for it) still gets the schedule. The plant's reader is VOLATILE: a TRANSIENT_LOCAL
 # reader would refuse every plain (VOLATILE) publisher, such as `ros2 topic pub`.
-DISTURBANCE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DISTURBANCE_PLANT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                               reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE)
+DISTURBANCE = keep_last(1000, durability=_LATCHED)
+DISTURBANCE_PLANT = keep_last(1000)
 
 # /clock in lockstep. RELIABLE writer (matches rclpy's BEST_EFFORT clock reader and a
 # recorder), deep like the state stream so a recorder loses no tick; the nodes' own clock
 # readers keep only the newest.
-CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                   reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.VOLATILE)
+CLOCK = keep_last(2000)
 
 # Controller internals and loop statistics: RELIABLE for the recorder, a modest depth.
-SIGNALS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
+SIGNALS = keep_last(2000)
 
 # A one-shot look at the state stream (the injector's time origin): newest sample only, and
 # BEST_EFFORT so it costs the 1 kHz publisher no acknowledgements.
-STATE_PEEK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.BEST_EFFORT,
-                        durability=DurabilityPolicy.VOLATILE)
+STATE_PEEK = keep_last(1, _BEST_EFFORT)
+
+# The recorder's readers: RELIABLE (every contract publisher offers it and nothing may be lost;
+# a RELIABLE reader would not match a BEST_EFFORT writer, so topics found by discovery adapt, as
+# rosbag2 does), VOLATILE (matches every writer, TRANSIENT_LOCAL ones included), and a deep
+# history, since the recorder drains its readers in batches. The run supervisor reads the same
+# way.
+RECORD = keep_last(10000)
+RECORD_BEST_EFFORT = keep_last(10000, _BEST_EFFORT)
+
+# The replayer's writers: like the contract's publishers, so whatever records or controls
+# downstream loses nothing and matches.
+REPLAY = keep_last(2000)

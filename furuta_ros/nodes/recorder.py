@@ -23,8 +23,9 @@ import time
 
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import ReliabilityPolicy
 
+from . import qos
 from .runtime import declare, parameter_values, reject_undeclared, run_node
 from ..bag import layout
 from ..bag.writer import QueuedBagWriter
@@ -61,15 +62,6 @@ def bag_qos(profile):
         lifespan=duration(profile.lifespan), liveliness=profile.liveliness.name.lower(),
         liveliness_lease_duration=duration(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
-
-
-# RELIABLE: every publisher of the contract offers RELIABLE and the recorder must lose nothing
-# (a RELIABLE reader would not match a BEST_EFFORT writer; topics discovered later adapt, as
-# rosbag2 does). VOLATILE: matches every writer, TRANSIENT_LOCAL ones included. A deep history,
-# because the callback only enqueues and the writer thread may lag through a chunk flush.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 
 class Recorder(Node):
@@ -111,10 +103,10 @@ class Recorder(Node):
         if self._sim_time and not self._record_clock:
             # Nothing spins this node's executor, so its TimeSource never sees /clock: the
             # recorder follows sim time from the /clock messages it takes itself.
-            self._subscribe('/clock', CONTRACT_TYPES['/clock'], RECORD_QOS)
+            self._subscribe('/clock', CONTRACT_TYPES['/clock'], qos.RECORD)
         for topic in values['topics']:
             if topic in CONTRACT_TYPES:
-                self._subscribe(topic, CONTRACT_TYPES[topic], RECORD_QOS)
+                self._subscribe(topic, CONTRACT_TYPES[topic], qos.RECORD)
             else:
                 self._pending.append(topic)
         self.stop_after_idle_s = values['stop_after_idle_s']
@@ -151,10 +143,8 @@ class Recorder(Node):
             self._pending.remove(topic)
             reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE
                            for p in publishers)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                             reliability=ReliabilityPolicy.RELIABLE if reliable
-                             else ReliabilityPolicy.BEST_EFFORT)
-            self._subscribe(topic, publishers[0].topic_type, qos)
+            self._subscribe(topic, publishers[0].topic_type,
+                            qos.RECORD if reliable else qos.RECORD_BEST_EFFORT)
             self.get_logger().info(f'recording {topic} ({publishers[0].topic_type})')
 
     def _register(self, topic, type_name):

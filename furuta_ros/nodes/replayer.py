@@ -18,20 +18,14 @@ import time
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from . import qos
 from .plant_simulator import stamp_from_ns
 from .recorder import message_class
 from .runtime import declare, parameter_values, reject_undeclared, run_node
 from ..bag.reader import BagReader
 from ..core.params import ParameterError
-
-# RELIABLE with a deep history, like the contract's publishers: whatever records or controls
-# downstream loses nothing and matches.
-REPLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 
 class Replayer(Node):
@@ -67,14 +61,14 @@ class Replayer(Node):
             types = {topic: type_name for topic, (type_name, _) in reader.topics.items()}
         for topic in sorted({m.topic for m in self.messages}):
             self.replay_pubs[topic] = self.create_publisher(
-                message_class(types[topic]), self.remap.get(topic, topic), REPLAY_QOS)
-        self.clock_pub = (self.create_publisher(Clock, '/clock', REPLAY_QOS)
+                message_class(types[topic]), self.remap.get(topic, topic), qos.REPLAY)
+        self.clock_pub = (self.create_publisher(Clock, '/clock', qos.REPLAY)
                           if values['publish_clock'] else None)
         self.replies = 0
         if values['lockstep_reply']:
             reply_type = types.get(values['lockstep_reply'], 'std_msgs/msg/Float64MultiArray')
             self.create_subscription(message_class(reply_type), values['lockstep_reply'],
-                                     self._on_reply, REPLAY_QOS)
+                                     self._on_reply, qos.REPLAY)
         self.published = 0
         self._done = False
         self.get_logger().info(f'replaying {len(self.messages)} messages of '

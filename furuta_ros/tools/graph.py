@@ -175,16 +175,14 @@ class _Collector:
 
     def __init__(self, domain_id, subscribe=True):
         import rclpy
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from ..nodes.qos import RECORD
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('furuta_run_supervisor', context=self.context)
-        # Keep every sample: RELIABLE (matches the RELIABLE publishers) and a deep history.
-        lossless = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                              reliability=ReliabilityPolicy.RELIABLE)
+        lossless = RECORD  # keep every sample, as the recorder does
         self.stamps, self.states, self.efforts, self.commands = [], [], [], []
         if subscribe:
             self.node.create_subscription(JointState, '/joint_states', self._on_state,

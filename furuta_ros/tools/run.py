@@ -8,7 +8,6 @@ friction file), ``controller.yaml``, ``plant_simulator.yaml`` and ``scenario_<na
 
 from dataclasses import dataclass
 import json
-import math
 import os
 import re
 import sys
@@ -17,12 +16,11 @@ import numpy as np
 
 from .graph import NodeSpec, run_graph
 from ..core.controllers import CONTROLLER_TYPES
-from ..core.metrics import empty_metrics, paper_metrics
+from ..core.metrics import run_outcome
 from ..core.params import config_path, load_parameters
 from ..core.plant import plant_reading_file, READINGS
 
 MODES = ('realtime', 'lockstep')
-FALL_LIMIT_RAD = math.pi / 2.0
 
 
 def scenario_file(name):
@@ -112,19 +110,12 @@ def outcome(graph, scenario, controller, mode, reading, expected_states=None):
     rate, plus the initial state); stamps cannot tell, since realtime stamps jitter.
     """
     t, state = graph.t, graph.state
-    beyond = np.nonzero(np.abs(state[:, 1]) > FALL_LIMIT_RAD)[0] if len(t) else []
-    fell = len(beyond) > 0
-    commands = graph.commands[:len(t)]
-    if fell or len(t) < 2 or len(commands) < 2:
-        metrics = empty_metrics()
-    else:
-        n = min(len(t), len(commands))
-        metrics = paper_metrics(t[:n], state[:n, 0], state[:n, 1], commands[:n])
+    fell, fall_time, metrics = run_outcome(t, state[:, 0], state[:, 1], graph.commands)
     return RunOutcome(
         scenario=scenario, controller=controller, mode=mode, reading=reading, states=len(t),
         commands=len(graph.commands),
         missing_periods=max(expected_states - len(t), 0) if expected_states else 0,
-        fell=fell, fall_time_s=float(t[beyond[0]]) if fell else None, metrics=metrics,
+        fell=fell, fall_time_s=fall_time, metrics=metrics,
         exit_codes=graph.exit_codes, plant_summary=plant_summary(graph.logs), graph=graph)
 
 
