@@ -8,6 +8,7 @@ from furuta_ros.bag.reader import BagError, BagReader
 from furuta_ros.bag.repair import repair
 from furuta_ros.tools.graph import run_graph
 from furuta_ros.tools.run import graph_nodes
+import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -43,6 +44,13 @@ def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(recorded):
         states = [deserialize_message(m.data, JointState)
                   for m in reader.messages(['/joint_states'])]
         assert [s.header.stamp.nanosec for s in states[:3]] == [0, 1000000, 2000000]
+        # Log time = sim time at receipt: the clock of a state's own step, which the plant
+        # publishes just before the state (a state overtaking its clock logs one step early).
+        logs = np.array([m.log_time_ns for m in reader.messages(['/joint_states'])])
+        stamps = np.array([s.header.stamp.sec * 10 ** 9 + s.header.stamp.nanosec
+                           for s in states])
+        lag = logs - stamps
+        assert np.all(np.abs(lag) <= 1_000_000) and np.mean(lag == 0) > 0.9, np.unique(lag)
         assert states[-1].position[1] == pytest.approx(result.state[-1, 1])
         channel = next(c for c in reader.channels().values() if c.topic == '/joint_states')
         offered = yaml.safe_load(channel.metadata['offered_qos_profiles'])
@@ -56,11 +64,13 @@ def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(recorded):
 
 def test_analysis_of_the_recorded_run_matches_the_offline_run(recorded, tmp_path):
     from furuta_ros.analysis.bags import analyze
-    bag, _ = recorded
+    bag, result = recorded
     rows = analyze(str(bag), str(tmp_path / 'analysis'))
     (row,) = rows
     assert row['scenario'] == 'disturbed' and row['controller'] == 'dual_ann'
-    assert row['max_deviation_from_offline_rad'] < 1e-9
+    warnings = [line for log in result.logs.values() for line in log.splitlines()
+                if 'WARN' in line or 'ERROR' in line]
+    assert row['max_deviation_from_offline_rad'] < 1e-9, (row, warnings)
     assert row['max_e1_5_10_deg'] > 1.0  # the pulse at 5 s is in the bag
     out = tmp_path / 'analysis'
     assert (out / 'run.csv').read_text().splitlines()[0].startswith('t_s,q0_rad')

@@ -16,6 +16,7 @@ hash, read from the graph) is written with its first message. SIGINT and SIGTERM
 cleanly; after a SIGKILL, ``furuta-ros bag repair`` recovers every complete chunk.
 """
 
+import bisect
 from datetime import datetime
 import importlib
 import struct
@@ -46,6 +47,11 @@ def message_class(type_name):
     """Return the Python class of ``pkg/msg/Type``."""
     package, namespace, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.{namespace}'), name)
+
+
+def _received_ns(info):
+    """Return the middleware's receive stamp of a message (system time, ns)."""
+    return info.get('received_timestamp') or time.time_ns()
 
 
 def bag_qos(profile):
@@ -98,7 +104,9 @@ class Recorder(Node):
         self._registered = set()
         self._pending = []
         self._sim_time = self.get_parameter('use_sim_time').value
-        self._sim_now_ns = 0
+        # (receive stamp, sim time) of the latest /clock messages, to date each message by the
+        # clock that had arrived when it arrived: see _sim_log_time.
+        self._clock_history = []
         self._record_clock = '/clock' in values['topics']
         if self._sim_time and not self._record_clock:
             # Nothing spins this node's executor, so its TimeSource never sees /clock: the
@@ -118,11 +126,11 @@ class Recorder(Node):
 
     def _subscribe(self, topic, type_name, qos):
         self.counts[topic] = 0
-        # The callback never runs: drive() takes the messages itself, /clock first.
+        # The callback never runs: drive() takes the messages itself, /clock last.
         subscription = self.create_subscription(message_class(type_name), topic,
                                                 lambda _msg: None, qos, raw=True)
         self._drained.append((topic, type_name, subscription))
-        self._drained.sort(key=lambda entry: entry[0] != '/clock')
+        self._drained.sort(key=lambda entry: entry[0] == '/clock')
 
     def finished(self):
         """Return True once idle for stop_after_idle_s after the main stream has started."""
@@ -165,35 +173,59 @@ class Recorder(Node):
                 next_discovery = time.monotonic() + self.discovery_period_s
 
     def _take_all(self, sim_time):
-        """Take every waiting message; return how many."""
-        taken = 0
-        clock = self.get_clock()
-        for topic, type_name, subscription in self._drained:
-            with subscription.handle:
-                while True:
-                    result = subscription.handle.take_message(subscription.msg_type, True)
-                    if result is None:
-                        break
-                    data, info = result
-                    if topic == '/clock':
-                        # rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec.
-                        sec, nanosec = _CLOCK.unpack_from(data, 4)
-                        self._sim_now_ns = sec * 1_000_000_000 + nanosec
-                        if not self._record_clock:
-                            continue
-                    if topic not in self._registered:
-                        self._register(topic, type_name)
-                    # Log time = receive time: sim time under use_sim_time, else the
-                    # middleware's own receive stamp (what rosbag2 calls recv_timestamp).
-                    log_ns = (self._sim_now_ns if sim_time
-                              else info.get('received_timestamp') or clock.now().nanoseconds)
-                    self.writer.write(topic, data, log_ns, info.get('source_timestamp'))
-                    self.counts[topic] += 1
-                    taken += 1
-                    self._armed = self._armed or topic == self._main_topic
+        """Take every waiting message, write it with its log time; return how many."""
+        earlier_clocks = len(self._clock_history)
+        # /clock is drained last: every message taken before it was received before every
+        # /clock still waiting, so the clocks it may follow are all in the history by then.
+        taken = [(topic, type_name, data, info, _received_ns(info))
+                 for topic, type_name, subscription in self._drained
+                 for data, info in self._take(subscription)]
+        for topic, _, data, _, received_ns in taken:
+            if topic == '/clock':
+                # rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec.
+                sec, nanosec = _CLOCK.unpack_from(data, 4)
+                self._clock_history.append((received_ns, sec * 1_000_000_000 + nanosec))
+        for topic, type_name, data, info, received_ns in taken:
+            if topic == '/clock' and not self._record_clock:
+                continue
+            if topic not in self._registered:
+                self._register(topic, type_name)
+            # Log time = receive time: sim time under use_sim_time, else the middleware's own
+            # receive stamp (what rosbag2 calls recv_timestamp).
+            log_ns = self._sim_log_time(received_ns) if sim_time else received_ns
+            self.writer.write(topic, data, log_ns, info.get('source_timestamp'))
+            self.counts[topic] += 1
+            self._armed = self._armed or topic == self._main_topic
+        # A message taken next time arrived after its topic was drained in this batch, so after
+        # every clock but this batch's and the one before them.
+        del self._clock_history[:max(earlier_clocks - 1, 0)]
         if taken:
             self._last_message = time.monotonic()
-        return taken
+        return len(taken)
+
+    @staticmethod
+    def _take(subscription):
+        """Yield every waiting (serialized message, message info) of a raw subscription."""
+        with subscription.handle:
+            while True:
+                result = subscription.handle.take_message(subscription.msg_type, True)
+                if result is None:
+                    return
+                yield result
+
+    def _sim_log_time(self, received_ns):
+        """
+        Return the sim time of the latest /clock received no later than ``received_ns``.
+
+        That is what a node clock following /clock read at the moment of receipt, which is how
+        rosbag2 takes its log time. Taking the batch's latest clock instead would date a whole
+        batch (poll_period_s of wall time, many ms of sim time in lockstep) by its last clock;
+        the middleware's receive stamps put each message back behind the clock it followed.
+        """
+        history = self._clock_history
+        index = bisect.bisect_right(history, received_ns, key=lambda entry: entry[0]) - 1
+        # Before the first /clock, a node clock under sim time reads 0.
+        return history[index][1] if index >= 0 else 0
 
     def close(self):
         """Close the bag: queued messages, summary, metadata.yaml."""
