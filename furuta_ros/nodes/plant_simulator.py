@@ -330,6 +330,7 @@ class PlantSimulator(Node):
             if (self.state_pub.get_subscription_count() >= self.wait_for_subscribers
                     and controller_ready):
                 if self.wait_for_subscribers or need_controller:
+                    self._wait_for_known_readers(spin_once, time.monotonic() + 2.0)
                     end = time.monotonic() + 0.2  # let discovery complete on both sides
                     while time.monotonic() < end:
                         spin_once(0.02)
@@ -338,6 +339,26 @@ class PlantSimulator(Node):
         self.get_logger().warning(
             f'started without its peers: {self.count_subscribers(STATE_TOPIC)} subscribers, '
             f'{self.count_publishers(COMMAND_TOPIC)} command publishers')
+        return False
+
+    def _wait_for_known_readers(self, spin_once, deadline):
+        """
+        Wait until every reader the graph shows on our topics has matched our writers.
+
+        A node's readers match one by one: a recorder's /joint_states reader can be counted
+        while its /clock reader is still unmatched, and a reliable volatile writer sends
+        nothing to a reader it has not matched (that lost a recorder the first 267 clocks of a
+        lockstep run). A reader whose QoS can never match would hold us forever: hence the
+        deadline.
+        """
+        writers = [(self.state_pub, STATE_TOPIC)]
+        if self.clock_pub is not None:
+            writers.append((self.clock_pub, '/clock'))
+        while self._running() and time.monotonic() < deadline:
+            if all(writer.get_subscription_count() >= self.count_subscribers(topic)
+                   for writer, topic in writers):
+                return True
+            spin_once(0.01)
         return False
 
     def _controller_reads_states(self):
