@@ -1,6 +1,7 @@
 """The recorder over real DDS: lossless, clean close on SIGINT and SIGTERM, repair on SIGKILL."""
 
 import os
+import re
 import signal
 import time
 
@@ -16,6 +17,7 @@ import yaml
 
 from .graph_helpers import Graph, lease, next_domain
 
+LONG_RUN_S = 40.0
 CONTRACT = {'/joint_states', '/effort_controller/commands', '/disturbance',
             '/controller/internals', '/diagnostics', '/clock'}
 
@@ -79,7 +81,42 @@ def test_analysis_of_the_recorded_run_matches_the_offline_run(recorded, tmp_path
     assert (out / 'run.csv').read_text().splitlines()[0].startswith('t_s,q0_rad')
     assert len((out / 'run.csv').read_text().splitlines()) == 6002
     assert (out / 'run.png').read_bytes()[:4] == b'\x89PNG'
-    assert 'offline' in (out / 'report.md').read_text()
+    report = (out / 'report.md').read_text()
+    assert 'rms_e1_deg: bag / offline / paper' in report  # the side-by-side table
+    line = next(line for line in report.splitlines() if line.startswith('| run |'))
+    assert line.startswith('| run | disturbed | dual_ann | lockstep | balanced |')
+    assert f'{row["rms_e1_deg"]:.4g}' in line and '3.894' in line  # ours ... the paper's
+
+
+def done_summary(log, node):
+    """Return the figures of a node's final ``done: name=value, ...`` log line."""
+    line = next(line for line in log.splitlines() if f'[{node}]: done:' in line)
+    return {name: float(value)
+            for name, value in re.findall(r'(\w+)=([-+.\deE]+|inf|nan)', line)}
+
+
+def test_a_long_realtime_run_is_recorded_without_loss(tmp_path):
+    """Published (as the nodes count them) against recorded, for every 1 kHz stream."""
+    bag = tmp_path / 'long'
+    nodes = graph_nodes('nominal', mode='realtime', duration_s=LONG_RUN_S, record=str(bag))
+    result = run_graph(nodes, domain_id=next_domain(), log_dir=str(tmp_path / 'logs'))
+    assert all(code == 0 for code in result.exit_codes.values()), result.logs
+    plant = done_summary(result.logs['plant_simulator'], 'plant_simulator')
+    controller = done_summary(result.logs['controller'], 'controller')
+    with BagReader(str(bag)) as reader:
+        counts = {topic: count for topic, (_, count) in reader.topics.items()}
+        stamps = [deserialize_message(m.data, JointState).header.stamp
+                  for m in reader.messages(['/joint_states'])]
+    assert plant['published_states'] > 1000 * LONG_RUN_S
+    assert counts['/joint_states'] == plant['published_states']
+    assert counts['/effort_controller/commands'] == controller['published']
+    assert counts['/controller/internals'] == controller['published']
+    # (The controller answers fewer states than were published: its state reader keeps only
+    # the newest, so in realtime a state it was too late for is skipped, by design.)
+    assert controller['published'] > 0.5 * plant['published_states']
+    ns = [s.sec * 10 ** 9 + s.nanosec for s in stamps]
+    assert len(set(ns)) == len(ns) and ns == sorted(ns)  # no state twice, none reordered
+    assert counts['/diagnostics'] >= LONG_RUN_S - 1  # the plant's loop statistics at 1 Hz
 
 
 def _record_then(sig, tmp_path):

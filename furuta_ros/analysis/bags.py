@@ -172,7 +172,7 @@ def analyze(path, out_dir, figures=True):
     """Analyse every bag at ``path``; write report.md, results.json, CSV and figures."""
     from .experiments import PAPER
     os.makedirs(out_dir, exist_ok=True)
-    rows, sections = [], []
+    rows, sections, summary = [], [], []
     for bag in find_bags(path):
         run = load_bag(bag)
         name = os.path.basename(os.path.normpath(bag))
@@ -195,6 +195,7 @@ def analyze(path, out_dir, figures=True):
         if figures:
             _figure(run, offline[1] if offline else None, os.path.join(out_dir, f'{name}.png'))
         paper = PAPER.get((table, run.custom.get('controller')), {})
+        summary.append(_summary_line(name, row, offline[0] if offline else None, paper))
         sections.append(_section(name, run, row, offline[0] if offline else None, paper,
                                  figures))
     with open(os.path.join(out_dir, 'results.json'), 'w', encoding='utf-8') as handle:
@@ -202,8 +203,27 @@ def analyze(path, out_dir, figures=True):
     with open(os.path.join(out_dir, 'report.md'), 'w', encoding='utf-8') as handle:
         handle.write('# Bag analysis\n\nEach bag: metrics from its /joint_states (the metric '
                      'code of the core), the same run simulated offline where the bag names it, '
-                     'and the number of the paper.\n\n' + '\n'.join(sections))
+                     'and the number of the paper.\n\n' + '\n'.join(SUMMARY_HEAD + summary)
+                     + '\n\n' + '\n'.join(sections))
     return rows
+
+
+SUMMARY_METRICS = ('rms_e1_deg', 'settling_time_s', 'max_e1_5_10_deg')
+SUMMARY_HEAD = [
+    '| bag | scenario | controller | mode | outcome | '
+    + ' | '.join(f'{metric}: bag / offline / paper' for metric in SUMMARY_METRICS) + ' |',
+    '|---|---|---|---|---|' + '---|' * len(SUMMARY_METRICS)]
+
+
+def _summary_line(name, row, offline_row, paper):
+    """Return one bag's line of the side-by-side table: bag, offline and paper figures."""
+    outcome = f'fell at {row["fall_time_s"]:.3f} s' if row['fell'] else 'balanced'
+    cells = [' / '.join(_fmt(source.get(metric)) if source else '-'
+                        for source in (row, offline_row, paper))
+             for metric in SUMMARY_METRICS]
+    mode = row['table'].replace('bag_', '', 1)
+    return (f'| {name} | {row["scenario"] or "-"} | {row["controller"] or "-"} | {mode} | '
+            f'{outcome} | ' + ' | '.join(cells) + ' |')
 
 
 def _fmt(value):

@@ -54,6 +54,7 @@ class ControllerNode(Node):
         self._warnings = ThrottledWarnings(self.get_logger())
         self.executor_kind = values['executor']
         self.rejected = 0
+        self.published = 0  # commands, reported at the end to count a recording against
 
         self.command_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC,
                                                  qos.COMMAND_PUBLISHER)
@@ -108,6 +109,12 @@ class ControllerNode(Node):
         self.command_pub.publish(self._command)
         self._internals.data = [stamp_s] + self.controller.signals
         self.internals_pub.publish(self._internals)
+        self.published += 1
+
+    def close(self):
+        """Report what this node published and rejected (runtime.run_node calls it)."""
+        self.get_logger().info(f'done: published={self.published} commands and internals, '
+                               f'rejected={self.rejected} states')
 
     def _reject(self, reason):
         self.rejected += 1

@@ -104,6 +104,7 @@ class PlantSimulator(Node):
         self.latency = LatencyHistogram()
         self._published_ns = None  # monotonic time of the newest state, until answered
         self._served_total = 0
+        self._published_states = 0  # reported at the end, to count a recording against
         self.executor_kind = values['executor']
         self._watchdog_tripped = False
         self._warnings = ThrottledWarnings(self.get_logger())
@@ -243,6 +244,7 @@ class PlantSimulator(Node):
             self.clock_pub.publish(Clock(clock=msg.header.stamp))
         self._published_ns = time.monotonic_ns()
         self.state_pub.publish(msg)
+        self._published_states += 1
 
     def _step(self, tau_arm, time_ns):
         self._last_step_ns = time_ns
@@ -403,7 +405,8 @@ class PlantSimulator(Node):
     def run_summary(self, wall_s=None):
         """Return run-wide figures: periods, rate, overruns, served fraction, latency."""
         steps = self.stats.total_cycles
-        summary = {'periods': float(steps), 'overruns': float(self.stats.total_overruns),
+        summary = {'periods': float(steps), 'published_states': float(self._published_states),
+                   'overruns': float(self.stats.total_overruns),
                    'served_fraction': self._served_total / steps if steps else 0.0}
         if wall_s:
             summary['wall_s'] = wall_s
