@@ -3,9 +3,10 @@ Recording and analysis speed: recorder CPU at 1 kHz, and analysing a 10-minute 1
 
 (1) plant_simulator (realtime, 1 kHz) + controller + recorder on the default topics for
 ``--seconds``; the recorder's CPU time is read from /proc while it records, as a share of one
-core, beside the plant's and the controller's. (2) a 10-minute bag at 1 kHz (JointState,
-commands and controller internals, 1.8 million messages, written by our writer) is analysed
-with ``furuta_ros.analysis.bags.load_bag`` + the metrics; its wall time is the figure.
+core, beside the plant's and the controller's and beside the floor measured in the same run:
+``bench/take_node.py``, which takes the same messages the same way and keeps none. (2) a
+10-minute bag at 1 kHz (JointState, commands and controller internals, 1.8 million messages,
+written by our writer) is analysed with ``furuta_ros.analysis.bags.load_bag`` + the metrics; its wall time is the figure.
 
 Run: ``make bench-bag`` (``.venv/bin/python bench/bench_bag.py``); results in
 bench/results/bag.json.
@@ -15,6 +16,8 @@ import argparse
 import json
 import os
 import shutil
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -45,18 +48,25 @@ def recorder_cpu(seconds, work):
         specs = [NodeSpec('recorder', (), {'output': bag}),
                  NodeSpec('controller', ('controller.yaml',)),
                  NodeSpec('plant_simulator', ('plant_simulator.yaml',),
-                          {'wait_for_subscribers': 2, 'duration_s': seconds + 4.0})]
+                          {'wait_for_subscribers': 3, 'duration_s': seconds + 4.0})]
+        # The floor, in the same run: the same subscriptions drained the same way, no file.
+        floor = subprocess.Popen([sys.executable, os.path.join(HERE, 'take_node.py')],
+                                 env=env, stdout=subprocess.PIPE, text=True)
         processes = [Process(spec, env, work) for spec in specs]
+        pids = {p.spec.name: p.popen.pid for p in processes}
+        pids['take_floor'] = floor.pid
         try:
             time.sleep(4.0)  # start-up and the first states
-            before = {p.spec.name: cpu_seconds(p.popen.pid) for p in processes}
+            before = {name: cpu_seconds(pid) for name, pid in pids.items()}
             tic = time.monotonic()
             time.sleep(seconds)
             wall = time.monotonic() - tic
-            after = {p.spec.name: cpu_seconds(p.popen.pid) for p in processes}
+            after = {name: cpu_seconds(pid) for name, pid in pids.items()}
         finally:
             for process in reversed(processes):
                 process.stop()
+            floor.send_signal(signal.SIGINT)
+            floor.communicate(timeout=20)
     shares = {name: (after[name] - before[name]) / wall for name in before}
     with_bag = load_bag(bag)
     shares['recorded_states'] = len(with_bag.t)
@@ -94,7 +104,10 @@ def main():
     try:
         shares = recorder_cpu(args.seconds, work)
         print(f'recording the default topics at 1 kHz for {args.seconds:g} s: recorder '
-              f'{100 * shares["recorder"]:.1f} % of one core (target < 15 %), plant '
+              f'{100 * shares["recorder"]:.1f} % of one core (target < 15 %; '
+              f'{shares["recorder"] / shares["take_floor"]:.2f} x the '
+              f'{100 * shares["take_floor"]:.1f} % of taking the same messages and keeping '
+              f'none), plant '
               f'{100 * shares["plant_simulator"]:.1f} %, controller '
               f'{100 * shares["controller"]:.1f} %; {shares["recorded_states"]} states in the '
               f'bag')
@@ -109,6 +122,7 @@ def main():
         print(f'a {args.bag_minutes:g}-minute 1 kHz bag ({len(run.t)} states, 3 topics): '
               f'analysed in {analysed:.2f} s (target < 10 s); writing it took {written:.1f} s')
         results = {'command': 'make bench-bag', 'recorder_cpu_share': shares['recorder'],
+                   'take_floor_cpu_share': shares['take_floor'],
                    'plant_cpu_share': shares['plant_simulator'],
                    'controller_cpu_share': shares['controller'],
                    'recorded_states': shares['recorded_states'],

@@ -8,6 +8,7 @@ because closing a chunk stalls for milliseconds and a 1 kHz receive path must no
 import os
 import queue
 import threading
+import time
 
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -81,6 +82,22 @@ class BagWriter:
         if self.end_ns is None or log_time_ns > self.end_ns:
             self.end_ns = log_time_ns
 
+    def write_many(self, topic, messages):
+        """Write serialized messages of one topic: (data, log time, publish time or None)."""
+        if not messages:
+            return
+        channel, add = self._channels[topic], self._writer.add_message
+        sequence = self._sequence[topic]
+        for data, log_time_ns, publish_time_ns in messages:
+            sequence += 1
+            add(channel, log_time_ns, data,
+                publish_time_ns if publish_time_ns is not None else log_time_ns, sequence)
+        self._sequence[topic] = sequence
+        self.topics[topic]['message_count'] += len(messages)
+        first, last = min(m[1] for m in messages), max(m[1] for m in messages)
+        self.start_ns = first if self.start_ns is None else min(self.start_ns, first)
+        self.end_ns = last if self.end_ns is None else max(self.end_ns, last)
+
     def metadata(self):
         """Return the bag metadata as it stands."""
         return layout.bag_metadata(self.relative_file, list(self.topics.values()),
@@ -103,8 +120,9 @@ class BagWriter:
 class QueuedBagWriter:
     """A BagWriter on its own thread: ``add_topic`` and ``write`` only enqueue."""
 
-    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, custom_data=None):
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, custom_data=None, poll_period_s=0.05):
         self.bag = BagWriter(bag_dir, chunk_size, custom_data=custom_data)
+        self.poll_period_s = poll_period_s
         self._queue = queue.SimpleQueue()
         self.error = None
         self._thread = threading.Thread(target=self._drain, name='bag_writer', daemon=True)
@@ -118,18 +136,34 @@ class QueuedBagWriter:
         """Queue one message."""
         self._queue.put(('message', (topic, data, log_time_ns, publish_time_ns), None))
 
+    def write_many(self, topic, messages):
+        """Queue messages of one topic, (data, log time, publish time) each, in one hand-over."""
+        self._queue.put(('messages', (topic, messages), None))
+
     def _drain(self):
+        # Polled, not woken per item: on this VM a thread wake-up costs ~80 us, and waking the
+        # writer for each of the recorder's 600 hand-overs a second cost 4-5 % of a core.
         while True:
-            kind, args, kwargs = self._queue.get()
-            if kind == 'close':
-                return
-            try:
-                if kind == 'topic':
-                    self.bag.add_topic(*args, **kwargs)
-                else:
-                    self.bag.write(*args)
-            except Exception as error:  # noqa: B902 - kept and raised by close()
-                self.error = self.error or error
+            time.sleep(self.poll_period_s)
+            while True:
+                try:
+                    kind, args, kwargs = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if kind == 'close':
+                    return
+                self._apply(kind, args, kwargs)
+
+    def _apply(self, kind, args, kwargs):
+        try:
+            if kind == 'topic':
+                self.bag.add_topic(*args, **kwargs)
+            elif kind == 'messages':
+                self.bag.write_many(*args)
+            else:
+                self.bag.write(*args)
+        except Exception as error:  # noqa: B902 - kept and raised by close()
+            self.error = self.error or error
 
     def close(self):
         """Write what is queued, then close the bag; raise the first write error, if any."""

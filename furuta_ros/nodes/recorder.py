@@ -177,31 +177,34 @@ class Recorder(Node):
         earlier_clocks = len(self._clock_history)
         # /clock is drained last: every message taken before it was received before every
         # /clock still waiting, so the clocks it may follow are all in the history by then.
-        taken = [(topic, type_name, data, info, _received_ns(info))
-                 for topic, type_name, subscription in self._drained
-                 for data, info in self._take(subscription)]
-        for topic, _, data, _, received_ns in taken:
-            if topic == '/clock':
+        taken = [(topic, type_name, list(self._take(subscription)))
+                 for topic, type_name, subscription in self._drained]
+        if taken and taken[-1][0] == '/clock':
+            for data, info in taken[-1][2]:
                 # rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec.
                 sec, nanosec = _CLOCK.unpack_from(data, 4)
-                self._clock_history.append((received_ns, sec * 1_000_000_000 + nanosec))
-        for topic, type_name, data, info, received_ns in taken:
-            if topic == '/clock' and not self._record_clock:
+                self._clock_history.append((_received_ns(info), sec * 1_000_000_000 + nanosec))
+        count = 0
+        for topic, type_name, messages in taken:
+            count += len(messages)
+            if not messages or (topic == '/clock' and not self._record_clock):
                 continue
             if topic not in self._registered:
-                self._register(topic, type_name)
+                self._register(topic, type_name)  # queued ahead of its messages
             # Log time = receive time: sim time under use_sim_time, else the middleware's own
             # receive stamp (what rosbag2 calls recv_timestamp).
-            log_ns = self._sim_log_time(received_ns) if sim_time else received_ns
-            self.writer.write(topic, data, log_ns, info.get('source_timestamp'))
-            self.counts[topic] += 1
+            self.writer.write_many(topic, [
+                (data, self._sim_log_time(_received_ns(info)) if sim_time
+                 else _received_ns(info), info.get('source_timestamp'))
+                for data, info in messages])
+            self.counts[topic] += len(messages)
             self._armed = self._armed or topic == self._main_topic
         # A message taken next time arrived after its topic was drained in this batch, so after
         # every clock but this batch's and the one before them.
         del self._clock_history[:max(earlier_clocks - 1, 0)]
-        if taken:
+        if count:
             self._last_message = time.monotonic()
-        return len(taken)
+        return count
 
     @staticmethod
     def _take(subscription):
