@@ -6,7 +6,8 @@ Recording and analysis speed: recorder CPU at 1 kHz, and analysing a 10-minute 1
 core, beside the plant's and the controller's and beside the floor measured in the same run:
 ``bench/take_node.py``, which takes the same messages the same way and keeps none. (2) a
 10-minute bag at 1 kHz (JointState, commands and controller internals, 1.8 million messages,
-written by our writer) is analysed with ``furuta_ros.analysis.bags.load_bag`` + the metrics; its wall time is the figure.
+written by our writer) is analysed with ``furuta_ros.analysis.bags.load_bag`` + the metrics;
+its wall time is the figure.
 
 Run: ``make bench-bag`` (``.venv/bin/python bench/bench_bag.py``); results in
 bench/results/bag.json.
