@@ -40,6 +40,8 @@ setup(
             'disturbance_injector = furuta_ros.nodes.disturbance_injector:main',
             'recorder = furuta_ros.nodes.recorder:main',
             'replayer = furuta_ros.nodes.replayer:main',
+            'hardware_driver = furuta_ros.nodes.hardware_driver:main',
+            'fake_device = furuta_ros.nodes.fake_device:main',
         ],
     },
 )

@@ -62,6 +62,12 @@ STATE_PEEK = keep_last(1, _BEST_EFFORT)
 RECORD = keep_last(10000)
 RECORD_BEST_EFFORT = keep_last(10000, _BEST_EFFORT)
 
+# A device emulator's ground truth: BEST_EFFORT, because a RELIABLE writer can block its
+# caller when a reader lags (a test's Python reader once held the fake device's publish for
+# 334 ms, and the driver waiting for answers meanwhile declared the link dead). Deep, so that a
+# RELIABLE-less recorder reader still gets most of it.
+TRUTH = keep_last(2000, _BEST_EFFORT)
+
 # The replayer's writers: like the contract's publishers, so whatever records or controls
 # downstream loses nothing and matches.
 REPLAY = keep_last(2000)

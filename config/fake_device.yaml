@@ -1,0 +1,14 @@
+# fake_device defaults: the Armandpl/furuta firmware emulated on a pseudo-terminal, with the
+# paper's pendulum (default reading) 30 deg from upright, as the paper's experiments start.
+fake_device:
+  ros__parameters:
+    port: /tmp/furuta_fake_device
+    initial_positions_rad: [0.0, 0.5235987755982988]
+    initial_velocities_radps: [0.0, 0.0]
+    pendulum_zero: hanging      # RESET zeroes the pendulum encoder as if it hung down
+    substep_s: 0.0005
+    hold_until_torque: true     # the start pose is held until the motor first pushes
+    fault: none                 # garbage | drop | truncate | frozen_encoder | disconnect
+    fault_count: 3
+    disconnect_s: 1.0
+    seed: 0

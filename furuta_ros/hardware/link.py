@@ -1,0 +1,167 @@
+"""
+A serial port in raw mode (termios, no pyserial), and the host's side of the exchange.
+
+``SerialLink`` opens a tty (``/dev/ttyACM0`` or a pseudo-terminal behind a symlink alike) at
+921600 baud, raw, and reads with timeouts through ``select``. ``DeviceClient`` does one exchange
+as the protocol wants it: flush what is waiting (a late answer of an earlier exchange would put
+us out of step), send the packet, read exactly one answer within the timeout, check it against
+what was sent. Any failure of the port itself raises LinkError: the driver reconnects.
+"""
+
+import os
+import select
+import termios
+import time
+import tty
+
+from . import protocol
+
+BAUD = 921600
+
+
+class LinkError(OSError):
+    """The port failed: closed, unplugged, or not a tty."""
+
+
+def _baud_constant(baud):
+    name = f'B{baud}'
+    if not hasattr(termios, name):
+        raise LinkError(f'baud rate {baud} is not supported by termios here')
+    return getattr(termios, name)
+
+
+class SerialLink:
+    """A raw serial port: ``write``, ``read_exact`` with a timeout, ``flush_input``."""
+
+    def __init__(self, path, baud=BAUD):
+        self.path = path
+        try:
+            self.fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as error:
+            raise LinkError(f'cannot open {path}: {error.strerror}') from error
+        try:
+            tty.setraw(self.fd)
+            attributes = termios.tcgetattr(self.fd)
+            speed = _baud_constant(baud)
+            attributes[4] = attributes[5] = speed  # ispeed, ospeed
+            termios.tcsetattr(self.fd, termios.TCSANOW, attributes)
+            termios.tcflush(self.fd, termios.TCIOFLUSH)
+        except (termios.error, OSError) as error:
+            os.close(self.fd)
+            raise LinkError(f'{path} is not a usable serial port: {error}') from error
+
+    def write(self, data, timeout_s=0.1):
+        """Write all of ``data``; a device that reads nothing for ``timeout_s`` is dead."""
+        view = memoryview(data)
+        deadline = time.monotonic() + timeout_s
+        while view:
+            try:
+                written = os.write(self.fd, view)
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise LinkError(f'{self.path} takes no more bytes') from None
+                select.select([], [self.fd], [], 0.01)
+                continue
+            except OSError as error:
+                raise LinkError(f'write to {self.path} failed: {error.strerror}') from error
+            view = view[written:]
+
+    def read_exact(self, size, timeout_s):
+        """Return ``size`` bytes, or fewer if the timeout passes first."""
+        data = bytearray()
+        deadline = time.monotonic() + timeout_s
+        while len(data) < size:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                break
+            try:
+                ready, _, _ = select.select([self.fd], [], [], remaining)
+                if not ready:
+                    break
+                chunk = os.read(self.fd, size - len(data))
+            except BlockingIOError:
+                continue
+            except OSError as error:
+                raise LinkError(f'read from {self.path} failed: {error.strerror}') from error
+            if not chunk:
+                raise LinkError(f'{self.path} was closed by the device')
+            data += chunk
+        return bytes(data)
+
+    def flush_input(self):
+        """Discard everything received and not read yet."""
+        try:
+            termios.tcflush(self.fd, termios.TCIFLUSH)
+        except (termios.error, OSError) as error:
+            raise LinkError(f'flush of {self.path} failed: {error}') from error
+
+    def close(self):
+        """Close the port (idempotent)."""
+        if self.fd is not None:
+            try:
+                os.close(self.fd)
+            except OSError:
+                pass
+            self.fd = None
+
+
+class DeviceClient:
+    """
+    The host's exchanges with the device over a SerialLink, with counts of what went wrong.
+
+    ``exchange`` returns the Answer, or None after a timeout, a short answer or an answer that
+    fails the checks (the counts say which); the caller simply goes on with the next exchange.
+    """
+
+    def __init__(self, link, timeout_s=0.005):
+        self.link = link
+        self.timeout_s = timeout_s
+        self.exchanges = 0
+        self.timeouts = 0
+        self.short_answers = 0
+        self.bad_answers = 0
+        self.last_error = ''
+
+    def exchange(self, packet, sent=None):
+        """Send one packet, return its checked Answer or None."""
+        self.exchanges += 1
+        self.link.flush_input()
+        self.link.write(packet)
+        data = self.link.read_exact(protocol.ANSWER_SIZE, self.timeout_s)
+        if len(data) < protocol.ANSWER_SIZE:
+            if data:
+                self.short_answers += 1
+                self.last_error = f'short answer: {len(data)} of {protocol.ANSWER_SIZE} bytes'
+            else:
+                self.timeouts += 1
+                self.last_error = f'no answer within {self.timeout_s * 1e3:g} ms'
+            return None
+        try:
+            return protocol.parse_answer(data, sent)
+        except protocol.ProtocolError as error:
+            self.bad_answers += 1
+            self.last_error = str(error)
+            return None
+
+    def failures(self):
+        """Return the number of failed exchanges."""
+        return self.timeouts + self.short_answers + self.bad_answers
+
+
+def open_pty(link_path):
+    """
+    Open a pseudo-terminal pair in raw mode; point the symlink ``link_path`` at its slave.
+
+    :return: (master fd, slave fd, slave path). The slave stays open here so that the master
+        does not read EIO between two opens of the driver.
+    """
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    slave_path = os.ttyname(slave)
+    temporary = f'{link_path}.{os.getpid()}.tmp'
+    if os.path.lexists(temporary):
+        os.unlink(temporary)
+    os.symlink(slave_path, temporary)
+    os.replace(temporary, link_path)  # atomic: a driver never sees a half-made link
+    return master, slave, slave_path

@@ -1,0 +1,56 @@
+"""
+The DC motor of the Armandpl/furuta robot: duty <-> output torque.
+
+``tau = r * Kc * (V - Ke * r * w) / R`` with V = duty * supply voltage, w the arm (output shaft)
+speed, r the gear ratio, Kc and Ke the torque and back-EMF constants of the motor, R its
+resistance (the inductance is neglected: its electrical time constant is far below 1 ms). The
+driver inverts it to command a torque; the fake device applies it to the simulated arm.
+"""
+
+from dataclasses import dataclass
+
+from ..core.params import require_float, section
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Motor and supply; defaults: the robot's (24 V, 8 ohm, gear 6.25, Kc = Ke = 0.235)."""
+
+    supply_v: float = 24.0
+    resistance_ohm: float = 8.0
+    gear_ratio: float = 6.25
+    torque_constant_nm_per_a: float = 0.235
+    back_emf_constant_vs_per_rad: float = 0.235
+
+    @classmethod
+    def from_parameters(cls, params):
+        """Build from the ``motor.*`` parameters (defaults for those absent)."""
+        values = section(params, 'motor')
+        defaults = cls()
+        return cls(**{name: require_float(values, name, 1e-9, default=getattr(defaults, name))
+                      for name in cls.__dataclass_fields__})
+
+    @property
+    def stall_torque_nm(self):
+        """Return the torque at full duty and standstill, N m."""
+        return self.torque_at(1.0, 0.0)
+
+    def torque_at(self, duty_fraction, arm_speed_radps):
+        """Return the output torque for a signed duty fraction and an arm speed."""
+        r = self.gear_ratio
+        volts = duty_fraction * self.supply_v
+        return r * self.torque_constant_nm_per_a * (
+            volts - self.back_emf_constant_vs_per_rad * r * arm_speed_radps) / self.resistance_ohm
+
+    def duty_for(self, torque_nm, arm_speed_radps):
+        """
+        Return (signed duty fraction in [-1, 1], torque that duty gives) for a wanted torque.
+
+        The voltage adds the back-EMF at the measured speed, so the torque is the one asked for
+        until the supply saturates; then the returned torque is what the motor really gives.
+        """
+        r = self.gear_ratio
+        volts = (torque_nm * self.resistance_ohm / (r * self.torque_constant_nm_per_a)
+                 + self.back_emf_constant_vs_per_rad * r * arm_speed_radps)
+        duty = max(-1.0, min(1.0, volts / self.supply_v))
+        return duty, self.torque_at(duty, arm_speed_radps)

@@ -1,0 +1,150 @@
+"""
+The hardware driver's numerical side, without rclpy: answers to states, and the safety rules.
+
+Device answers become the topic contract's state here, and the safety supervisor sits between
+the controller's torque and the motor.
+
+Every rule that zeroes the torque is here, so it is tested without a graph:
+
+- a stale command (older than ``command_timeout_s``) -> zero, until a fresh one arrives;
+- saturation at ``max_torque_nm``, then the motor's own limit at full duty;
+- the arm soft limit: beyond ``arm_soft_limit_rad`` a torque that pushes further out is zeroed
+  (a torque back towards the centre passes);
+- latched faults, zero torque until ``reset()``: the revolution limit (|q0| beyond
+  ``revolution_limit`` turns: the cable winds up), a runaway velocity of either joint, stale
+  encoders (both positions unchanged for ``stale_encoder_s`` while at least ``stale_torque_nm``
+  was commanded: a motor that pushes and nothing moves), a lost link, and the e-stop.
+"""
+
+from dataclasses import dataclass, fields
+import math
+
+from ..core.contract import wrap_angle
+from ..core.params import ParameterError, require_float
+
+
+@dataclass(frozen=True)
+class DriverLimits:
+    """The supervisor's limits and the device's angle conventions (hardware_driver.yaml)."""
+
+    max_torque_nm: float = 4.0
+    command_timeout_s: float = 0.05
+    arm_soft_limit_rad: float = 2.0 * math.pi
+    revolution_limit: float = 2.0
+    max_arm_velocity_radps: float = 40.0
+    max_pendulum_velocity_radps: float = 60.0
+    stale_encoder_s: float = 0.2
+    stale_torque_nm: float = 0.05
+    arm_sign: float = 1.0
+    pendulum_sign: float = 1.0
+    pendulum_offset_rad: float = math.pi
+
+    @classmethod
+    def from_parameters(cls, values):
+        """Build from a flat parameter dict; every limit must be positive, signs +-1."""
+        defaults = cls()
+        kwargs = {}
+        for field in fields(cls):
+            name = field.name
+            if name in ('arm_sign', 'pendulum_sign'):
+                value = require_float(values, name, default=getattr(defaults, name))
+                if value not in (-1.0, 1.0):
+                    raise ParameterError(f'{name} must be 1 or -1, got {value}')
+            elif name == 'pendulum_offset_rad':
+                value = require_float(values, name, default=getattr(defaults, name))
+            else:
+                value = require_float(values, name, 0.0, default=getattr(defaults, name),
+                                      inclusive=False)
+            kwargs[name] = value
+        return cls(**kwargs)
+
+
+def state_from_answer(answer, limits):
+    """
+    Return (q0, q1, dq0, dq1) of the topic contract from a device answer.
+
+    The device counts the pendulum from where it was at RESET (hanging, so upright is +-pi):
+    q1 = wrap(sign * angle - offset), with offset pi; the arm is not wrapped (it turns freely).
+    """
+    return (limits.arm_sign * answer.motor_position,
+            wrap_angle(limits.pendulum_sign * answer.pendulum_position
+                       - limits.pendulum_offset_rad),
+            limits.arm_sign * answer.motor_velocity,
+            limits.pendulum_sign * answer.pendulum_velocity)
+
+
+class SafetySupervisor:
+    """Faults, the e-stop, and the torque that may reach the motor (see the module docstring)."""
+
+    LATCHED = ('estop', 'revolution_limit', 'runaway', 'stale_encoder', 'link')
+
+    def __init__(self, limits):
+        self.limits = limits
+        self.faults = {}  # name -> message, latched until reset()
+        self.warnings = {}  # name -> message, as long as it holds
+        self._positions = None
+        self._unchanged_since = None
+        self._pushing_since = None
+
+    @property
+    def tripped(self):
+        """Return True while a latched fault holds the torque at zero."""
+        return bool(self.faults)
+
+    def latch(self, name, message):
+        """Latch a fault (the first message of each kind is kept)."""
+        self.faults.setdefault(name, message)
+
+    def reset(self):
+        """Clear the latched faults and the e-stop; return what was cleared."""
+        cleared = dict(self.faults)
+        self.faults.clear()
+        self._unchanged_since = self._pushing_since = None
+        return cleared
+
+    def observe(self, state, now_s, last_torque_nm):
+        """Check a new measured state (contract units) for the latched faults."""
+        q0, q1, dq0, dq1 = state
+        limits = self.limits
+        if abs(q0) > 2.0 * math.pi * limits.revolution_limit:
+            self.latch('revolution_limit', f'arm at {q0:.2f} rad, beyond '
+                                           f'{limits.revolution_limit:g} turns')
+        if abs(dq0) > limits.max_arm_velocity_radps:
+            self.latch('runaway', f'arm at {dq0:.1f} rad/s')
+        if abs(dq1) > limits.max_pendulum_velocity_radps:
+            self.latch('runaway', f'pendulum at {dq1:.1f} rad/s')
+        self._check_stale((q0, q1), now_s, last_torque_nm)
+
+    def _check_stale(self, positions, now_s, torque_nm):
+        if positions != self._positions:
+            self._positions, self._unchanged_since = positions, now_s
+        if abs(torque_nm) >= self.limits.stale_torque_nm:
+            if self._pushing_since is None:
+                self._pushing_since = now_s
+        else:
+            self._pushing_since = None
+        if self._pushing_since is None or self._unchanged_since is None:
+            return
+        frozen_for = now_s - max(self._unchanged_since, self._pushing_since)
+        if frozen_for >= self.limits.stale_encoder_s:
+            self.latch('stale_encoder', f'encoders frozen for {frozen_for * 1e3:.0f} ms under '
+                                        f'{abs(torque_nm):.2f} N m')
+
+    def torque(self, wanted_nm, command_age_s, arm_angle_rad):
+        """Return the torque allowed through (before the motor's own limit), N m."""
+        self.warnings.pop('stale_command', None)
+        self.warnings.pop('arm_soft_limit', None)
+        if self.faults:
+            return 0.0
+        if wanted_nm is None or command_age_s is None or (
+                command_age_s > self.limits.command_timeout_s):
+            if wanted_nm is not None:
+                self.warnings['stale_command'] = f'last command {command_age_s * 1e3:.0f} ms old'
+            return 0.0
+        limit = self.limits.max_torque_nm
+        torque = max(-limit, min(limit, wanted_nm))
+        if abs(arm_angle_rad) > self.limits.arm_soft_limit_rad and (
+                torque * arm_angle_rad > 0.0):
+            self.warnings['arm_soft_limit'] = f'arm at {arm_angle_rad:.2f} rad: outward torque cut'
+            return 0.0
+        return torque

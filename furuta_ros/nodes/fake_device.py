@@ -1,0 +1,240 @@
+"""
+fake_device: the Armandpl/furuta firmware emulated on a pseudo-terminal.
+
+The pseudo-terminal's slave is reachable through the symlink ``port`` (default
+``/tmp/furuta_fake_device``): point the hardware driver's ``port`` at it as at ``/dev/ttyACM0``.
+Packets and answers are the device's byte for byte (furuta_ros.hardware.protocol); the physics
+is furuta_ros.hardware.emulator (our core plant in real time, the motor model, encoder
+quantisation, the velocity filter, the 500 ms watchdog, RESET).
+
+Faults on request, with ``ros2 param set /fake_device fault <kind>`` at runtime:
+``garbage`` (random bytes before the next ``fault_count`` answers), ``drop`` (no answer to the
+next ``fault_count`` packets), ``truncate`` (only the first half of the next ``fault_count``
+answers), ``frozen_encoder`` (the encoders stop counting until ``fault`` is ``none`` again),
+``disconnect`` (the pseudo-terminal is closed and the symlink removed for ``disconnect_s``, then
+a new one is made, as a replugged USB device reappears). One-shot faults set ``fault`` back to
+``none`` when done.
+
+Ground truth for tests and plots: ``~/true_state`` (sensor_msgs/JointState, our convention, q1
+not wrapped, the motor's real output torque in effort; BEST_EFFORT), one message per answer and
+one every 10 ms without packets.
+"""
+
+import math
+import os
+import random
+import select
+import time
+
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from . import qos
+from .runtime import declare, parameter_values, reject_undeclared, run_node
+from ..core.contract import JOINT_NAMES
+from ..core.params import load_parameters, ParameterError, require_choice, require_float
+from ..core.plant import DEFAULT_PLANT_FILE, PlantParams
+from ..hardware import protocol
+from ..hardware.emulator import FirmwareEmulator, PENDULUM_ZEROS
+from ..hardware.link import open_pty
+from ..hardware.motor import MotorParams
+
+FAULTS = ('none', 'garbage', 'drop', 'truncate', 'frozen_encoder', 'disconnect')
+MOTOR_FILE = 'motor_armandpl.yaml'
+IDLE_TICK_S = 0.01  # the physics advances at least this often without packets
+
+
+class FakeDevice(Node):
+    """The fake device node (see the module docstring)."""
+
+    def __init__(self):
+        super().__init__('fake_device')
+        names = self._declare_parameters()
+        reject_undeclared(self)
+        values = parameter_values(self, names)
+        self.port = values['port']
+        if not self.port:
+            raise ParameterError('port must be a path for the symlink')
+        require_choice(values, 'pendulum_zero', PENDULUM_ZEROS)
+        params = {name: value for name, value in values.items()
+                  if name.startswith(('plant.', 'friction.', 'motor.'))}
+        plant = PlantParams.from_parameters(params)
+        motor = MotorParams.from_parameters(params)
+        state = tuple(values['initial_positions_rad']) + tuple(values['initial_velocities_radps'])
+        if len(state) != 4 or not all(math.isfinite(v) for v in state):
+            raise ParameterError('initial_positions_rad and initial_velocities_radps: 2 finite '
+                                 'values each')
+        self.disconnect_s = require_float(values, 'disconnect_s', 0.0, inclusive=False)
+        self.fault_count = values['fault_count']
+        self._epoch = time.monotonic()
+        self.device = FirmwareEmulator(plant, motor, state, now_s=0.0,
+                                       pendulum_zero=values['pendulum_zero'],
+                                       substep_s=require_float(values, 'substep_s', 1e-6, 0.01),
+                                       held=values['hold_until_torque'])
+        self.parser = protocol.PacketParser()
+        self._random = random.Random(values['seed'])
+        self._fault, self._fault_left = 'none', 0
+        self._reconnect_at = None
+        self.master = self.slave = None
+        self._open()
+        self.truth_pub = self.create_publisher(JointState, '~/true_state', qos.TRUTH)
+        self._truth = JointState(name=list(JOINT_NAMES))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(f'firmware emulator on {self.port} -> {self.slave_path}; plant '
+                               f'{plant.reading}, start q = [{state[0]:.4f}, {state[1]:.4f}] rad, '
+                               f'pendulum encoder zero: {values["pendulum_zero"]}')
+
+    def _declare_parameters(self):
+        names = []
+
+        def add(name, default, description, read_only=True):
+            declare(self, name, default, description, read_only)
+            names.append(name)
+
+        add('port', '/tmp/furuta_fake_device', 'symlink to the pseudo-terminal (the driver opens '
+                                               'it as a serial port)')
+        add('initial_positions_rad', [0.0, math.radians(30.0)],
+            '[q0, q1] at start, our convention (q1 = 0 upright)')
+        add('initial_velocities_radps', [0.0, 0.0], '[dq0, dq1] at start')
+        add('pendulum_zero', 'hanging', 'where RESET zeroes the pendulum encoder: hanging (the '
+                                        "robot's procedure) or reset (where it is)")
+        add('substep_s', 0.0005, 'integration step between packets, s')
+        add('hold_until_torque', True, 'hold the pendulum at its start pose until the first '
+                                       'packet with a duty (a hand letting go as the motor '
+                                       'engages)')
+        add('fault', 'none', f'inject a fault: one of {", ".join(FAULTS)}', read_only=False)
+        add('fault_count', 3, 'answers a garbage, drop or truncate fault affects',
+            read_only=False)
+        add('disconnect_s', 1.0, 'how long a disconnect lasts, s')
+        add('seed', 0, 'seed of the garbage bytes')
+        for name, value in load_parameters([DEFAULT_PLANT_FILE], 'fake_device').items():
+            add(name, value, f'plant parameter (default from {DEFAULT_PLANT_FILE})')
+        for name, value in load_parameters([MOTOR_FILE], 'fake_device').items():
+            add(name, value, f'motor parameter (default from {MOTOR_FILE})')
+        return names
+
+    # -- the pseudo-terminal --
+    def _open(self):
+        self.master, self.slave, self.slave_path = open_pty(self.port)
+        os.set_blocking(self.master, False)
+
+    def _close(self):
+        for fd in (self.master, self.slave):
+            if fd is not None:
+                os.close(fd)
+        self.master = self.slave = None
+        if os.path.islink(self.port):
+            os.unlink(self.port)
+
+    # -- faults --
+    def _on_set_parameters(self, parameters):
+        for parameter in parameters:
+            if parameter.name == 'fault':
+                if parameter.value not in FAULTS:
+                    return SetParametersResult(successful=False,
+                                               reason=f'fault must be one of {FAULTS}')
+                self._start_fault(parameter.value)
+            elif parameter.name == 'fault_count':
+                if not isinstance(parameter.value, int) or parameter.value < 1:
+                    return SetParametersResult(successful=False,
+                                               reason='fault_count must be an integer >= 1')
+                self.fault_count = parameter.value
+        return SetParametersResult(successful=True)
+
+    def _start_fault(self, kind):
+        self._fault, self._fault_left = kind, self.fault_count
+        self.device.frozen = kind == 'frozen_encoder'
+        if kind == 'disconnect' and self.master is not None:
+            self._close()
+            self._reconnect_at = time.monotonic() + self.disconnect_s
+        if kind != 'none':
+            self.get_logger().warning(f'fault injected: {kind}')
+
+    def _end_fault(self):
+        self._fault = 'none'
+        # Reported through the parameter, so `ros2 param get` shows the fault is over.
+        self.set_parameters([Parameter('fault', value='none')])
+
+    def _send(self, answer_bytes):
+        fault = self._fault
+        if fault in ('garbage', 'drop', 'truncate'):
+            self._fault_left -= 1
+            if fault == 'garbage':
+                noise = bytes(self._random.randrange(256) for _ in range(5))
+                answer_bytes = noise + answer_bytes
+            elif fault == 'drop':
+                answer_bytes = b''
+            else:
+                answer_bytes = answer_bytes[:protocol.ANSWER_SIZE // 2]
+            if self._fault_left <= 0:
+                self._end_fault()
+        if answer_bytes:
+            try:
+                os.write(self.master, answer_bytes)
+            except BlockingIOError:
+                pass  # nobody reads: the host is gone; the bytes are lost as on a real link
+
+    # -- the loop --
+    def now_s(self):
+        """Return the emulator's time: seconds since the node started (monotonic)."""
+        return time.monotonic() - self._epoch
+
+    def drive(self, executor):
+        """Answer packets as they come; advance the physics when idle (runtime.spin)."""
+        while rclpy.ok(context=self.context):
+            if self.master is None:
+                self._wait_disconnected()
+            else:
+                self._serve_once()
+            executor.spin_once(timeout_sec=0.0)
+
+    def _wait_disconnected(self):
+        time.sleep(IDLE_TICK_S)
+        self.device.advance(self.now_s())
+        self._publish_truth()
+        if time.monotonic() >= self._reconnect_at:
+            self._open()
+            self._fault = 'none'
+            self._end_fault()
+            self.get_logger().info(f'reconnected: {self.port} -> {self.slave_path}')
+
+    def _serve_once(self):
+        ready, _, _ = select.select([self.master], [], [], IDLE_TICK_S)
+        if not ready:
+            self.device.advance(self.now_s())
+            self._publish_truth()  # the plant goes on without packets: so does its truth
+            return
+        try:
+            data = os.read(self.master, 4096)
+        except (BlockingIOError, OSError):
+            return
+        for command in self.parser.feed(data):
+            now = self.now_s()
+            answer = self.device.handle(command, now)
+            self._send(protocol.pack_answer(answer))
+            self._publish_truth()
+
+    def _publish_truth(self):
+        q0, q1, dq0, dq1 = self.device.state
+        msg = self._truth
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.position = [q0, q1]
+        msg.velocity = [dq0, dq1]
+        msg.effort = [self.device.motor_torque(self.device.duty, dq0), 0.0]
+        self.truth_pub.publish(msg)
+
+    def close(self):
+        """Remove the symlink and close the pseudo-terminal (runtime.run_node calls it)."""
+        self._close()
+
+
+def main(args=None):
+    """Run the fake device node."""
+    return run_node(FakeDevice, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
