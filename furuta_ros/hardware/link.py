@@ -17,6 +17,8 @@ import tty
 from . import protocol
 
 BAUD = 921600
+MAX_STAMP_STEP_US = 10_000_000  # answers further apart than 10 s belong to another run
+STAMP_REJECTIONS = 3
 
 
 class LinkError(OSError):
@@ -121,6 +123,8 @@ class DeviceClient:
         self.short_answers = 0
         self.bad_answers = 0
         self.last_error = ''
+        self._last_stamp_us = None
+        self._stamp_rejections = 0
 
     def exchange(self, packet, sent=None):
         """Send one packet, return its checked Answer or None."""
@@ -137,11 +141,29 @@ class DeviceClient:
                 self.last_error = f'no answer within {self.timeout_s * 1e3:g} ms'
             return None
         try:
-            return protocol.parse_answer(data, sent)
+            answer = protocol.parse_answer(data, sent)
+            self._check_stamp(answer.timestamp_us)
         except protocol.ProtocolError as error:
             self.bad_answers += 1
             self.last_error = str(error)
             return None
+        return answer
+
+    def _check_stamp(self, stamp_us):
+        """
+        Raise ProtocolError unless the device clock moved forward by less than MAX_STAMP_STEP_US.
+
+        Bytes read out of step rarely make a timestamp just after the last one. A device that
+        rebooted starts its clock again: after a few rejections the new clock is taken.
+        """
+        last = self._last_stamp_us
+        if last is not None and not 0 < (stamp_us - last) % 2 ** 32 < MAX_STAMP_STEP_US and (
+                self._stamp_rejections < STAMP_REJECTIONS):
+            self._stamp_rejections += 1
+            raise protocol.ProtocolError(f'device clock went from {last} to {stamp_us} us: '
+                                         'out of step')
+        self._stamp_rejections = 0
+        self._last_stamp_us = stamp_us
 
     def failures(self):
         """Return the number of failed exchanges."""

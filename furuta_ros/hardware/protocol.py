@@ -29,6 +29,7 @@ DUTY_MAX = 65535
 ANSWER = struct.Struct('<ffffL?H')
 ANSWER_SIZE = ANSWER.size  # 23
 _STEP = struct.Struct('<?H')
+PLAUSIBLE_LIMIT = 1e5  # rad and rad/s: anything larger is bytes read out of step
 _PID = struct.Struct('<ff')
 
 
@@ -132,9 +133,11 @@ def parse_answer(data, sent=None):
               answer.pendulum_velocity)
     if not all(math.isfinite(v) for v in values):
         raise ProtocolError(f'non-finite values {values}: out of step')
-    if sent is not None and sent.kind == STEP and answer.duty != 0 and (
+    if not all(abs(v) < PLAUSIBLE_LIMIT for v in values):
+        raise ProtocolError(f'implausible values {values}: out of step')
+    if sent is not None and sent.kind == STEP and (
             answer.duty != sent.duty or answer.negative != sent.negative):
-        # duty 0 is allowed: the device's own watchdog may have turned the motor off.
+        # The packet answered has just set the duty (and fed the watchdog): the echo is exact.
         raise ProtocolError(f'echo {answer.negative:d}/{answer.duty} does not match the sent '
                             f'{sent.negative:d}/{sent.duty}: out of step')
     return answer

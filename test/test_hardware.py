@@ -1,0 +1,258 @@
+"""The hardware side without a graph: protocol bytes, link resync, emulator, motor, safety."""
+
+import math
+import os
+import threading
+
+from furuta_ros.core.controllers import load_controller
+from furuta_ros.core.plant import DEFAULT_PLANT_FILE, energy, PlantParams
+from furuta_ros.hardware import protocol
+from furuta_ros.hardware.emulator import (FirmwareEmulator, MOTOR_COUNTS, PENDULUM_COUNTS,
+                                          quantise, VelocityFilter)
+from furuta_ros.hardware.link import DeviceClient, LinkError, open_pty, SerialLink
+from furuta_ros.hardware.motor import MotorParams
+from furuta_ros.hardware.safety import DriverLimits, SafetySupervisor, state_from_answer
+import pytest
+
+PLANT = PlantParams.load(DEFAULT_PLANT_FILE)
+
+
+# -- protocol: byte for byte, from the facts of the issue --
+
+def test_packets_are_byte_exact():
+    assert protocol.pack_reset() == bytes.fromhex('10 02 00 00 00 00 00 00 00 00 00')
+    # STEP, negative, duty 0x1234 little-endian.
+    assert protocol.pack_step(True, 0x1234) == bytes.fromhex('10 02 01 01 34 12 00 00 00 00 00')
+    assert protocol.pack_step(False, 65535) == bytes.fromhex('10 02 01 00 ff ff 00 00 00 00 00')
+    # STEP_PID: float32 1.0 = 00 00 80 3f, -2.0 = 00 00 00 c0.
+    assert protocol.pack_step_pid(1.0, -2.0) == bytes.fromhex(
+        '10 02 02 00 00 80 3f 00 00 00 c0')
+    with pytest.raises(ValueError):
+        protocol.pack_step(False, 65536)
+
+
+def test_answers_parse_from_hand_written_bytes():
+    data = bytes.fromhex(
+        '0000803f'    # motor position 1.0 rad
+        '00000040'    # pendulum position 2.0 rad
+        '0000003f'    # motor velocity 0.5 rad/s
+        '000000bf'    # pendulum velocity -0.5 rad/s
+        '40420f00'    # timestamp 1 000 000 us
+        '01'          # direction: negative
+        '0080')       # duty 0x8000
+    assert len(data) == protocol.ANSWER_SIZE == 23
+    answer = protocol.parse_answer(data)
+    assert answer == protocol.Answer(1.0, 2.0, 0.5, -0.5, 1_000_000, True, 0x8000)
+    assert protocol.pack_answer(answer) == data
+    sent = protocol.Command(protocol.STEP, negative=True, duty=0x8000)
+    assert protocol.parse_answer(data, sent) == answer
+    with pytest.raises(protocol.ProtocolError, match='out of step'):
+        protocol.parse_answer(data, protocol.Command(protocol.STEP, negative=False, duty=5))
+    with pytest.raises(protocol.ProtocolError, match='not a bool'):
+        protocol.parse_answer(data[:20] + b'\x07' + data[21:])
+    with pytest.raises(protocol.ProtocolError, match='22 bytes'):
+        protocol.parse_answer(data[:22])
+
+
+def test_firmware_parser_drops_garbage_until_the_start_sequence():
+    parser = protocol.PacketParser()
+    step = protocol.pack_step(False, 100)
+    # Garbage (with a lone 0x10 in it), a packet split across reads, a second packet.
+    commands = parser.feed(b'\x55\x10\xaa\x00' + step[:5])
+    assert commands == [] and parser.dropped_bytes == 4
+    commands = parser.feed(step[5:] + protocol.pack_reset())
+    assert commands == [protocol.Command(protocol.STEP, duty=100),
+                        protocol.Command(protocol.RESET)]
+    # A start sequence split across reads is kept; an unknown command type is dropped whole.
+    assert parser.feed(b'\x10') == [] and parser.feed(b'\x02\x09' + b'\x00' * 8) == []
+    assert parser.bad_packets == 1
+
+
+def test_the_host_resynchronises_after_garbage_and_truncated_answers(tmp_path):
+    """A responder on a real pseudo-terminal misbehaves, then behaves; the host keeps up."""
+    port = str(tmp_path / 'tty')
+    master, slave, _ = open_pty(port)
+    device = FirmwareEmulator(PLANT, initial_state=(0.0, 0.0, 0.0, 0.0))
+    faults = ['garbage', 'truncate', 'drop', None, None]
+    stop = threading.Event()
+
+    def respond():
+        parser = protocol.PacketParser()
+        now = 0.0
+        while not stop.is_set():
+            try:
+                data = os.read(master, 256)
+            except OSError:
+                return
+            for command in parser.feed(data):
+                now += 0.001
+                answer = protocol.pack_answer(device.handle(command, now))
+                fault = faults.pop(0) if faults else None
+                if fault == 'garbage':
+                    answer = b'\xde\xad\xbe\xef\x01' + answer
+                elif fault == 'truncate':
+                    answer = answer[:10]
+                if fault != 'drop':
+                    os.write(master, answer)
+
+    thread = threading.Thread(target=respond, daemon=True)
+    thread.start()
+    link = SerialLink(port)
+    client = DeviceClient(link, timeout_s=0.05)
+    try:
+        sent = protocol.Command(protocol.STEP, duty=1000)
+        packet = protocol.pack_step(False, 1000)
+        results = [client.exchange(packet, sent) for _ in range(5)]
+    finally:
+        stop.set()
+        link.close()
+        os.close(master)
+        os.close(slave)
+    assert results[0] is None and client.bad_answers == 1  # 5 garbage bytes: out of step
+    assert results[1] is None and client.short_answers == 1
+    assert results[2] is None and client.timeouts == 1
+    assert all(r is not None and r.duty == 1000 for r in results[3:])  # back in step
+
+
+def test_a_missing_port_is_a_link_error(tmp_path):
+    with pytest.raises(LinkError, match='cannot open'):
+        SerialLink(str(tmp_path / 'nothing'))
+    plain = tmp_path / 'file'
+    plain.write_text('')
+    with pytest.raises(LinkError, match='not a usable serial port'):
+        SerialLink(str(plain))
+
+
+# -- the emulated firmware --
+
+def test_encoders_are_quantised_and_counted_from_reset():
+    device = FirmwareEmulator(PLANT, initial_state=(0.3, 0.2, 0.0, 0.0))
+    answer = device.handle(protocol.Command(protocol.RESET), 0.0)
+    # The arm counts from where it was at RESET; the pendulum from hanging (upright = pi).
+    assert answer.motor_position == 0.0
+    assert answer.pendulum_position == pytest.approx(quantise(0.2 + math.pi, PENDULUM_COUNTS))
+    assert quantise(0.01, MOTOR_COUNTS) == 0.0  # below one count of 2 pi / 400
+    assert quantise(0.016, MOTOR_COUNTS) == pytest.approx(2 * math.pi / 400)
+    device.state = (0.3 + 0.05, 0.2, 0.0, 0.0)
+    answer = device.measure(0.001)
+    assert answer.motor_position == pytest.approx(3 * 2 * math.pi / 400)  # 0.05 rad = 3.18 counts
+    reset_here = FirmwareEmulator(PLANT, initial_state=(0.0, 0.2, 0.0, 0.0), pendulum_zero='reset')
+    assert reset_here.handle(protocol.Command(protocol.RESET), 0.0).pendulum_position == 0.0
+
+
+def test_velocity_filter_is_the_tustin_first_order_lag():
+    tau, dt = 0.005, 0.001
+    velocity_filter = VelocityFilter(tau)
+    velocity_filter.update(0.0, dt)
+    # A ramp of 1 rad/s: the output approaches 1 as 1 - exp(-t / tau), to Tustin's accuracy.
+    values = [velocity_filter.update(k * dt, dt) for k in range(1, 30)]
+    t = 0.029
+    assert values[-1] == pytest.approx(1.0 - math.exp(-(t - 0.5 * dt) / tau), abs=0.01)
+    assert all(b >= a for a, b in zip(values, values[1:]))
+
+
+def test_the_device_watchdog_turns_the_motor_off_after_500_ms():
+    device = FirmwareEmulator(PLANT, initial_state=(0.0, math.pi, 0.0, 0.0))  # hanging, at rest
+    device.handle(protocol.Command(protocol.STEP, duty=20000), 0.0)
+    device.advance(0.499)
+    assert device.duty != 0.0 and device.watchdog_trips == 0
+    device.advance(0.6)
+    assert device.duty == 0.0 and device.watchdog_trips == 1
+    before = energy(PLANT, device.state)
+    device.advance(1.5)  # no torque, no friction: the energy stays what it was
+    assert energy(PLANT, device.state) == pytest.approx(before, abs=1e-9)
+    assert before > energy(PLANT, (0.0, math.pi, 0.0, 0.0)) + 0.1  # the 0.5 s of duty did work
+
+
+def test_a_held_pendulum_is_released_by_the_first_duty():
+    device = FirmwareEmulator(PLANT, initial_state=(0.0, 0.5, 0.0, 0.0), held=True)
+    device.handle(protocol.Command(protocol.STEP, duty=0), 0.5)
+    assert device.state == (0.0, 0.5, 0.0, 0.0)
+    device.handle(protocol.Command(protocol.STEP, duty=1), 0.6)
+    device.advance(0.7)
+    assert device.state[1] > 0.5  # falling
+
+
+# -- the motor model --
+
+def test_motor_model_inverts_and_saturates():
+    motor = MotorParams()
+    assert motor.stall_torque_nm == pytest.approx(6.25 * 0.235 * 24.0 / 8.0)
+    for torque, speed in ((1.0, 0.0), (-2.0, 3.0), (0.5, -5.0)):
+        duty, applied = motor.duty_for(torque, speed)
+        assert applied == pytest.approx(torque) and motor.torque_at(duty, speed) == applied
+    duty, applied = motor.duty_for(10.0, 2.0)
+    assert duty == 1.0 and applied == pytest.approx(motor.torque_at(1.0, 2.0)) and applied < 4.41
+
+
+# -- the safety supervisor --
+
+def test_supervisor_zeroes_stale_saturates_and_limits_the_arm():
+    supervisor = SafetySupervisor(DriverLimits(max_torque_nm=2.0, command_timeout_s=0.05,
+                                               arm_soft_limit_rad=3.0))
+    assert supervisor.torque(1.0, 0.01, 0.0) == 1.0
+    assert supervisor.torque(5.0, 0.01, 0.0) == 2.0
+    assert supervisor.torque(1.0, 0.06, 0.0) == 0.0 and 'stale_command' in supervisor.warnings
+    assert supervisor.torque(1.0, 0.01, 3.5) == 0.0  # outward at +3.5 rad
+    assert supervisor.torque(-1.0, 0.01, 3.5) == -1.0  # back towards the centre
+    assert supervisor.torque(None, None, 0.0) == 0.0
+
+
+@pytest.mark.parametrize('state, fault', [
+    ((13.0, 0.0, 0.0, 0.0), 'revolution_limit'),
+    ((0.0, 0.0, 41.0, 0.0), 'runaway'),
+    ((0.0, 0.0, 0.0, -61.0), 'runaway'),
+])
+def test_supervisor_latches_limits_until_reset(state, fault):
+    supervisor = SafetySupervisor(DriverLimits())
+    supervisor.observe(state, 0.0, 0.0)
+    assert fault in supervisor.faults and supervisor.torque(1.0, 0.0, 0.0) == 0.0
+    supervisor.observe((0.0, 0.0, 0.0, 0.0), 0.001, 0.0)  # back in range: still latched
+    assert supervisor.tripped
+    assert fault in supervisor.reset() and supervisor.torque(1.0, 0.0, 0.0) == 1.0
+
+
+def test_supervisor_detects_frozen_encoders_only_under_torque():
+    supervisor = SafetySupervisor(DriverLimits(stale_encoder_s=0.2, stale_torque_nm=0.05))
+    for k in range(500):  # 0.5 s without torque, frozen: a pendulum at rest is not a fault
+        supervisor.observe((0.1, 0.2, 0.0, 0.0), k * 1e-3, 0.0)
+    assert not supervisor.tripped
+    for k in range(500, 699):
+        supervisor.observe((0.1, 0.2, 0.0, 0.0), k * 1e-3, 0.5)
+    assert not supervisor.tripped  # 199 ms under torque
+    supervisor.observe((0.1, 0.2, 0.0, 0.0), 0.701, 0.5)
+    assert 'stale_encoder' in supervisor.faults
+
+
+def test_device_angles_map_to_the_contract():
+    limits = DriverLimits()
+    upright = protocol.Answer(0.5, math.pi, 1.0, -2.0, 0, False, 0)
+    assert state_from_answer(upright, limits) == pytest.approx((0.5, 0.0, 1.0, -2.0))
+    other_way = protocol.Answer(0.5, -math.pi + 0.1, 1.0, -2.0, 0, False, 0)
+    assert state_from_answer(other_way, limits)[1] == pytest.approx(0.1)
+    flipped = DriverLimits(arm_sign=-1.0, pendulum_sign=-1.0)
+    assert state_from_answer(upright, flipped) == pytest.approx((-0.5, 0.0, -1.0, 2.0))
+
+
+# -- the whole chain without DDS --
+
+@pytest.mark.parametrize('controller_type', ['dual_ann', 'lqr'])
+def test_the_chain_balances_through_quantised_filtered_encoders_and_the_motor(controller_type):
+    """Emulated firmware + the driver's conversions and limits + a controller, at 1 kHz."""
+    motor, limits = MotorParams(), DriverLimits()
+    supervisor = SafetySupervisor(limits)
+    device = FirmwareEmulator(PLANT, motor, (0.0, math.radians(30.0), 0.0, 0.0), held=True)
+    answer = device.handle(protocol.Command(protocol.RESET), 0.0)
+    controller = load_controller(controller_type, 1e-3, plant=PLANT)
+    peak = applied = 0.0
+    for k in range(1, 6001):
+        t = k * 1e-3
+        state = state_from_answer(answer, limits)
+        supervisor.observe(state, t, applied)
+        wanted = supervisor.torque(controller.step(t, *state), 0.0, state[0])
+        duty, applied = motor.duty_for(wanted, state[2])
+        answer = device.handle(protocol.Command(protocol.STEP, *protocol.duty_of(duty)), t)
+        peak = max(peak, abs(applied))
+    assert not supervisor.tripped
+    assert abs(device.state[1]) < math.radians(1.0)  # upright after 6 s
+    assert peak == pytest.approx(limits.max_torque_nm)  # the catch from 30 deg saturates
