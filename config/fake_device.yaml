@@ -12,3 +12,4 @@ fake_device:
     fault_count: 3
     disconnect_s: 1.0
     seed: 0
+    truth_period_s: 0.01       # ~/true_state rate (ground truth for tests and plots)

@@ -132,6 +132,14 @@ class FirmwareEmulator:
             self.state = rk4_step(self.plant, self.state, tau, 0.0, h)
             self.time_s += h
 
+    def place(self, state):
+        """Put the pendulum at ``state`` by hand and hold it there until the next duty."""
+        self.state = tuple(float(v) for v in state)
+        self.held = True
+        for velocity_filter in self._filters:  # a hand moves it, it does not teleport
+            velocity_filter.reset()
+        self._frozen_answer = None
+
     def _pid_duty(self):
         position, velocity = self._pid
         kp, kd = PID_GAINS

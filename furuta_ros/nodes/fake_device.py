@@ -15,9 +15,12 @@ answers), ``frozen_encoder`` (the encoders stop counting until ``fault`` is ``no
 a new one is made, as a replugged USB device reappears). One-shot faults set ``fault`` back to
 ``none`` when done.
 
+``~/hold`` (std_srvs/Trigger) puts the pendulum back at its start pose, held until the motor
+next pushes: the hand that sets the robot up again after a fall.
+
 Ground truth for tests and plots: ``~/true_state`` (sensor_msgs/JointState, our convention, q1
-not wrapped, the motor's real output torque in effort; BEST_EFFORT), one message per answer and
-one every 10 ms without packets.
+not wrapped, the motor's real output torque in effort; BEST_EFFORT) every ``truth_period_s``
+(10 ms), with or without packets.
 """
 
 import math
@@ -31,6 +34,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from . import qos
 from .runtime import declare, parameter_values, reject_undeclared, run_node
@@ -69,6 +73,8 @@ class FakeDevice(Node):
                                  'values each')
         self.disconnect_s = require_float(values, 'disconnect_s', 0.0, inclusive=False)
         self.fault_count = values['fault_count']
+        self.truth_period_s = require_float(values, 'truth_period_s', 0.0)
+        self._next_truth_s = 0.0
         self._epoch = time.monotonic()
         self.device = FirmwareEmulator(plant, motor, state, now_s=0.0,
                                        pendulum_zero=values['pendulum_zero'],
@@ -83,6 +89,8 @@ class FakeDevice(Node):
         self.truth_pub = self.create_publisher(JointState, '~/true_state', qos.TRUTH)
         self._truth = JointState(name=list(JOINT_NAMES))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._initial_state = state
+        self.create_service(Trigger, '~/hold', self._on_hold)
         self.get_logger().info(f'firmware emulator on {self.port} -> {self.slave_path}; plant '
                                f'{plant.reading}, start q = [{state[0]:.4f}, {state[1]:.4f}] rad, '
                                f'pendulum encoder zero: {values["pendulum_zero"]}')
@@ -110,6 +118,7 @@ class FakeDevice(Node):
             read_only=False)
         add('disconnect_s', 1.0, 'how long a disconnect lasts, s')
         add('seed', 0, 'seed of the garbage bytes')
+        add('truth_period_s', 0.01, 'publish ~/true_state at most this often, s')
         for name, value in load_parameters([DEFAULT_PLANT_FILE], 'fake_device').items():
             add(name, value, f'plant parameter (default from {DEFAULT_PLANT_FILE})')
         for name, value in load_parameters([MOTOR_FILE], 'fake_device').items():
@@ -152,6 +161,13 @@ class FakeDevice(Node):
             self._reconnect_at = time.monotonic() + self.disconnect_s
         if kind != 'none':
             self.get_logger().warning(f'fault injected: {kind}')
+
+    def _on_hold(self, _request, response):
+        self.device.place(self._initial_state)
+        response.success = True
+        response.message = 'pendulum placed at its start pose and held until the next duty'
+        self.get_logger().info(response.message)
+        return response
 
     def _end_fault(self):
         self._fault = 'none'
@@ -218,6 +234,10 @@ class FakeDevice(Node):
             self._publish_truth()
 
     def _publish_truth(self):
+        now = time.monotonic()
+        if now < self._next_truth_s:
+            return
+        self._next_truth_s = now + self.truth_period_s
         q0, q1, dq0, dq1 = self.device.state
         msg = self._truth
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -261,10 +261,7 @@ class HardwareDriver(LifecycleNode):
     # -- the loop --
     def drive(self, executor):
         """Run the exchange loop on the executor's thread (runtime.spin)."""
-        if self.autostart:
-            self.trigger_configure()
-            if self.lifecycle_state == 'inactive':
-                self.trigger_activate()
+        next_autostart = time.monotonic()
         period = self.period_ns
         start = time.monotonic_ns()
         k, last_tick = 0, start
@@ -282,11 +279,22 @@ class HardwareDriver(LifecycleNode):
             now = time.monotonic_ns()
             if now - deadline > period:
                 k = (now - start) // period  # a missed tick is not made up for
+            if self.autostart and self.lifecycle_state == 'unconfigured' and (
+                    time.monotonic() >= next_autostart):
+                next_autostart = self._autostart()
             if self.link is None:
                 self._try_reconnect()
                 continue
             self._cycle(now, deadline, last_tick)
             last_tick = now
+
+    def _autostart(self):
+        """Configure and activate; return when to try again if the port is not there yet."""
+        self.trigger_configure()
+        if self.lifecycle_state == 'inactive':
+            self.trigger_activate()
+            self.autostart = False  # once: a later cleanup by the user stays a cleanup
+        return time.monotonic() + self.backoff_max_s
 
     def _cycle(self, now_ns, deadline_ns, last_tick_ns):
         age = None if self._command_ns is None else (now_ns - self._command_ns) * 1e-9

@@ -1,0 +1,263 @@
+"""
+fake_device + hardware_driver + controller over real DDS and a real pseudo-terminal.
+
+The controller is the simulator's, unchanged; the driver's port is the fake device's symlink, as
+``/dev/ttyACM0`` would be. Observers read BEST_EFFORT: a RELIABLE reader in this Python test
+process that falls behind can hold a publisher for hundreds of milliseconds.
+"""
+
+import math
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from furuta_ros.bag.reader import BagReader
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from .graph_helpers import Graph, lease, next_domain, Peer
+
+OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                     reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def seconds(msg):
+    """Return a message's stamp in seconds."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+class Rig:
+    """One test's graph: the fake device, the controller, the driver, and a peer watching."""
+
+    def __init__(self, tmp_path, record=None, autostart=True, **driver_params):
+        self.port = str(tmp_path / 'ttyFURUTA')
+        self._lease = lease(next_domain())
+        self.graph = Graph(self._lease.__enter__().domain_id, str(tmp_path))
+        self.peer = Peer(self.graph.domain_id)
+        self.states = self.peer.collect(JointState, '/joint_states', OBSERVE)
+        self.truth = self.peer.collect(JointState, '/fake_device/true_state', OBSERVE)
+        self.diagnostics = self.peer.collect(DiagnosticArray, '/diagnostics')
+        if record:
+            self.graph.start('recorder', output=str(record))
+        self.fake = self.graph.start('fake_device', ('fake_device.yaml',), port=self.port)
+        self.controller = self.graph.start('controller', ('controller.yaml',))
+        self.driver = self.graph.start('hardware_driver', ('hardware_driver.yaml',),
+                                       port=self.port, autostart=autostart,
+                                       stats_period_s=0.2, **driver_params)
+
+    def driver_status(self):
+        """Return (level, message, values) of the newest driver diagnostics, or None."""
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name.startswith('hardware_driver'):
+                    return (status.level[0] if isinstance(status.level, bytes) else status.level,
+                            status.message, {kv.key: kv.value for kv in status.values})
+        return None
+
+    def wait_for_status(self, predicate, timeout_s=10.0):
+        """Spin until the newest driver status satisfies ``predicate``; return it."""
+        def holds():
+            status = self.driver_status()
+            return status is not None and predicate(status)
+        self.peer.wait_until(holds, timeout_s)
+        return self.driver_status()
+
+    def set_fault(self, kind):
+        """Set the fake device's ``fault`` parameter (as ``ros2 param set`` does)."""
+        request = SetParameters.Request(
+            parameters=[Parameter('fault', value=kind).to_parameter_msg()])
+        response = self.peer.call(SetParameters, '/fake_device/set_parameters', request)
+        assert response is not None and response.results[0].successful
+
+    def trigger(self, service):
+        """Call one of the driver's Trigger services; return the response."""
+        return self.peer.call(Trigger, f'/hardware_driver/{service}', Trigger.Request())
+
+    def recover(self):
+        """Set the fallen robot up again: pendulum back to 30 deg, controller and driver reset."""
+        assert self.peer.call(Trigger, '/fake_device/hold', Trigger.Request()).success
+        assert self.peer.call(Trigger, '/controller/reset', Trigger.Request()).success
+        response = self.trigger('reset')
+        assert response.success, response.message
+        return response
+
+    def activate_when_watched(self):
+        """Configure and activate the driver once the watchers see it and the fake device."""
+        assert self.peer.wait_until(lambda: self.peer.node.count_publishers('/joint_states') > 0
+                                    and len(self.truth) > 10, 30.0)
+        self.peer.spin_for(1.0)
+        assert change_state(self, Transition.TRANSITION_CONFIGURE)
+        assert change_state(self, Transition.TRANSITION_ACTIVATE)
+
+    def wait_for_push(self, timeout_s=10.0):
+        """Wait for a state with more than 1 N m: the catch from 30 deg pushes at the limit."""
+        assert self.peer.wait_until(lambda: any(abs(s.effort[0]) > 1.0 for s in self.states),
+                                    timeout_s), self.driver.log()
+
+    def close(self):
+        """Stop this test's processes and the peer (once)."""
+        if self.peer is None:
+            return
+        self.graph.stop()
+        self.peer.close()
+        self.peer = None
+        self._lease.__exit__(None, None, None)
+
+
+def change_state(rig, transition):
+    """Ask the driver for a lifecycle transition (as ``ros2 lifecycle set`` does)."""
+    request = ChangeState.Request()
+    request.transition.id = transition
+    response = rig.peer.call(ChangeState, '/hardware_driver/change_state', request)
+    return response is not None and response.success
+
+
+@pytest.fixture
+def rig_factory(tmp_path):
+    rigs = []
+
+    def make(**kwargs):
+        rigs.append(Rig(tmp_path, **kwargs))
+        return rigs[-1]
+    yield make
+    for rig in rigs:
+        rig.close()
+
+
+def test_the_driver_serves_the_contract_and_is_recorded_like_the_simulator(rig_factory, tmp_path):
+    """
+    The controller runs unchanged against the driver; states are the device's; bags analyse.
+
+    Whether the pendulum then stays up is not asserted: on this 2-vCPU VM it balances in most
+    runs and falls in some (README, hardware: a stall of the loop holds the last duty on the
+    motor), while the same chain at a steady 1 kHz without DDS always balances
+    (test_hardware.test_the_chain_balances_through_quantised_filtered_encoders_and_the_motor).
+    """
+    bag = tmp_path / 'hardware_bag'
+    rig = rig_factory(record=bag, autostart=False)
+    rig.activate_when_watched()  # so the watchers get its first states too
+    assert rig.peer.wait_until(lambda: len(rig.states) > 2000, 30.0), rig.driver.log()
+    rig.peer.spin_for(1.0)
+    states = list(rig.states)
+    assert [s.name for s in states[:1]] == [['arm_joint', 'pendulum_joint']]
+    stamps = [seconds(s) for s in states]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    assert all(-math.pi <= s.position[1] < math.pi for s in states)  # wrapped, upright = 0
+    assert any(s.effort[0] != 0.0 for s in states)  # the controller's torque reaches the motor
+    assert all(abs(s.effort[0]) <= 4.0 + 1e-9 for s in states)  # saturated at max_torque_nm
+    # The driver's states are the device's: quantised and filtered, but the true pendulum.
+    newest_truth = rig.truth[-1]
+    measured = min(states, key=lambda s: abs(seconds(s) - seconds(newest_truth)))
+    true_q1 = math.remainder(newest_truth.position[1], 2 * math.pi)
+    # The truth comes at 100 Hz: allow for the pendulum's motion over one of its periods.
+    allowed = math.radians(2.0) + 0.015 * abs(newest_truth.velocity[1])
+    assert abs(math.remainder(measured.position[1] - true_q1, 2 * math.pi)) < allowed
+    _, _, values = rig.wait_for_status(lambda s: 'rtt_p50_s' in s[2])
+    assert float(values['rtt_p50_s']) < 0.005 and float(values['period_mean_s']) < 0.005
+    rig.close()
+    from furuta_ros.analysis.bags import analyze
+    (row,) = analyze(str(bag), str(tmp_path / 'analysis'), figures=False)
+    assert row['messages']['/joint_states'] > 2000 and 'fell' in row
+    with BagReader(str(bag)) as reader:
+        assert '/effort_controller/commands' in reader.topics
+
+
+def test_killing_the_controller_zeroes_the_torque_within_the_watchdog(rig_factory):
+    rig = rig_factory(autostart=False)
+    rig.activate_when_watched()
+    rig.wait_for_push()
+    rig.controller.popen.send_signal(signal.SIGKILL)  # mid-catch, at full torque
+    killed = time.time()
+    rig.peer.spin_for(1.0)
+    after = [s for s in rig.states if seconds(s) > killed]
+    torqued = [seconds(s) for s in after if s.effort[0] != 0.0]
+    last_torque = max(torqued) if torqued else killed
+    assert last_torque - killed < 0.05 + 0.05  # watchdog 50 ms, plus delivery on this VM
+    assert len(after) > 10 and all(s.effort[0] == 0.0 for s in after[-10:])
+
+
+def test_a_frozen_encoder_latches_zero_torque_until_reset(rig_factory):
+    rig = rig_factory(autostart=False)
+    # Frozen from the first answer on: the controller pushes at full torque against readings
+    # that never move, while the released pendulum falls.
+    assert rig.peer.wait_until(lambda: len(rig.truth) > 10, 30.0)
+    rig.set_fault('frozen_encoder')
+    rig.activate_when_watched()
+    level, message, _ = rig.wait_for_status(lambda s: 'stale_encoder' in s[1])
+    assert level == 2 and 'stale_encoder' in message, rig.driver.log()
+    rig.peer.spin_for(0.3)  # the states reader may be behind the diagnostics reader
+    assert all(s.effort[0] == 0.0 for s in rig.states[-50:])
+    rig.set_fault('none')
+    assert 'stale_encoder' in rig.recover().message
+    count = len(rig.states)
+    # Torque flows again: the pendulum, set up again, is released by the motor's first push.
+    assert rig.peer.wait_until(lambda: any(s.effort[0] != 0.0 for s in rig.states[count:]), 5.0)
+
+
+def test_a_disconnect_is_a_fault_then_a_reconnect_then_a_reset(rig_factory):
+    rig = rig_factory(autostart=False)
+    rig.activate_when_watched()
+    rig.wait_for_push()
+    rig.set_fault('disconnect')
+    level, message, values = rig.wait_for_status(lambda s: 'link' in s[2]['faults'])
+    assert level == 2 and values['link'] == 'closed', message
+    level, message, values = rig.wait_for_status(lambda s: s[2]['reconnects'] == '1', 15.0)
+    assert values['link'] == 'open' and 'link' in values['faults'], rig.driver.log()
+    rig.peer.spin_for(0.2)
+    efforts = [s.effort[0] for s in rig.states[-20:]]
+    assert all(effort == 0.0 for effort in efforts), efforts  # latched until reset
+    assert 'link' in rig.recover().message
+    count = len(rig.states)
+    assert rig.peer.wait_until(lambda: any(s.effort[0] != 0.0 for s in rig.states[count:]), 5.0)
+    assert rig.driver.poll() is None  # it never died
+
+
+def test_a_runaway_arm_latches_zero_torque(rig_factory):
+    rig = rig_factory(max_arm_velocity_radps=0.5)  # the catch from 30 deg moves faster
+    level, message, _ = rig.wait_for_status(lambda s: 'runaway' in s[1], 30.0)
+    assert level == 2, rig.driver.log()
+    rig.peer.spin_for(0.5)
+    assert all(s.effort[0] == 0.0 for s in rig.states[-100:])
+
+
+def test_the_fake_device_honours_its_500_ms_watchdog(rig_factory):
+    rig = rig_factory(autostart=False)
+    rig.activate_when_watched()
+    assert rig.peer.wait_until(lambda: abs(rig.truth[-1].effort[0]) > 1.0, 10.0)
+    rig.driver.popen.send_signal(signal.SIGKILL)  # mid-catch, no zero command: only the watchdog
+    killed = time.time()
+    rig.peer.spin_for(1.5)
+    truth = [(seconds(m), m.effort[0]) for m in rig.truth if seconds(m) > killed - 0.2]
+    last_torque = max(t for t, effort in truth if effort != 0.0)
+    assert 0.4 < last_torque - killed < 0.6, truth[-60:]
+    assert all(effort == 0.0 for t, effort in truth if t > killed + 0.6)
+
+
+def test_lifecycle_transitions_gate_publishing_and_torque(rig_factory):
+    rig = rig_factory(autostart=False)
+    rig.peer.spin_for(2.0)
+    assert not rig.states  # unconfigured: no states
+
+    def change(transition):
+        return change_state(rig, transition)
+
+    assert change(Transition.TRANSITION_CONFIGURE)
+    rig.peer.spin_for(1.0)
+    assert not rig.states  # inactive: exchanging with the device, publishing nothing
+    assert all(m.effort[0] == 0.0 for m in rig.truth)  # and zero duty
+    assert change(Transition.TRANSITION_ACTIVATE)
+    assert rig.peer.wait_until(lambda: len(rig.states) > 1000, 10.0)
+    assert any(s.effort[0] != 0.0 for s in rig.states)
+    assert change(Transition.TRANSITION_DEACTIVATE)
+    count = len(rig.truth)
+    rig.peer.spin_for(0.5)
+    assert rig.truth[-1].effort[0] == 0.0 and len(rig.truth) > count
+    assert change(Transition.TRANSITION_CLEANUP)
+    _, _, values = rig.wait_for_status(lambda s: s[2]['state'] == 'unconfigured')
+    assert values['state'] == 'unconfigured' and values['link'] == 'closed'
