@@ -34,12 +34,20 @@ class Peer:
         self.node = rclpy.create_node('test_peer', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.subscriptions = {}
 
     def collect(self, msg_type, topic, qos=LOSSLESS):
         """Subscribe and return the list the messages are appended to."""
         received = []
-        self.node.create_subscription(msg_type, topic, received.append, qos)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic,
+                                                                  received.append, qos)
         return received
+
+    def wait_matched(self, topic, publishers=1, timeout_s=30.0):
+        """Spin until our subscription to ``topic`` has matched that many publishers."""
+        subscription = self.subscriptions[topic]
+        return self.wait_until(lambda: subscription.get_publisher_count() >= publishers,
+                               timeout_s)
 
     def spin_for(self, seconds):
         """Process callbacks for ``seconds``."""

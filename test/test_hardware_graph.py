@@ -179,7 +179,7 @@ def test_killing_the_controller_zeroes_the_torque_within_the_watchdog(rig_factor
     torqued = [seconds(s) for s in after if s.effort[0] != 0.0]
     last_torque = max(torqued) if torqued else killed
     assert last_torque - killed < 0.05 + 0.05  # watchdog 50 ms, plus delivery on this VM
-    assert len(after) > 10 and all(s.effort[0] == 0.0 for s in after[-10:])
+    assert len(after) > 10 and all(s.effort[0] == 0.0 for s in after[-10:]), rig.driver.log()
 
 
 def test_a_frozen_encoder_latches_zero_torque_until_reset(rig_factory):

@@ -9,7 +9,8 @@ import sys
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-EXECUTABLES = ('plant_simulator', 'controller', 'disturbance_injector', 'furuta-ros')
+EXECUTABLES = ('plant_simulator', 'controller', 'disturbance_injector', 'recorder', 'replayer',
+               'hardware_driver', 'fake_device', 'furuta-ros')
 
 
 def _colcon():
@@ -41,6 +42,7 @@ def test_colcon_installs_what_ros2_run_and_ros2_launch_need(install):
     share = install / 'share' / 'furuta_ros'
     assert (share / 'package.xml').is_file()
     assert (share / 'launch' / 'sim.launch.py').is_file()
+    assert (share / 'launch' / 'hardware.launch.py').is_file()
     for name in ('controller.yaml', 'plant_pendulum_length.yaml', 'scenario_nominal.yaml'):
         assert (share / 'config' / name).is_file()
 
@@ -92,3 +94,18 @@ def test_launch_file_declares_its_arguments_and_nodes():
     assert executables == {'controller', 'disturbance_injector', 'plant_simulator'}
     assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
                for n in tree.body)
+
+
+def test_hardware_launch_file_declares_its_arguments_and_nodes():
+    """The hardware graph's launch file, checked the same way."""
+    path = os.path.join(ROOT, 'launch', 'hardware.launch.py')
+    with open(path, encoding='utf-8') as handle:
+        tree = ast.parse(handle.read(), path)
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    declared = {c.args[0].value for c in calls
+                if isinstance(c.func, ast.Name) and c.func.id == 'DeclareLaunchArgument'}
+    assert declared == {'port', 'controller_type', 'fake', 'autostart', 'params_file', 'record',
+                        'bag'}
+    executables = {kw.value.value for c in calls if isinstance(c.func, ast.Name)
+                   and c.func.id == 'Node' for kw in c.keywords if kw.arg == 'executable'}
+    assert executables == {'controller', 'hardware_driver', 'fake_device'}

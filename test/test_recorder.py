@@ -174,6 +174,8 @@ def test_replaying_recorded_states_into_a_fresh_controller_gives_the_recorded_co
         try:
             commands = peer.collect(Float64MultiArray, '/effort_controller/commands')
             graph.start('controller', ('controller.yaml',))
+            # Not one command may go out before we listen: the replay starts at once.
+            assert peer.wait_matched('/effort_controller/commands')
             replayer = graph.start('replayer', bag=str(bag), topics=['/joint_states'],
                                    lockstep_reply='/effort_controller/commands')
             assert peer.wait_until(lambda: replayer.poll() is not None, 120.0)

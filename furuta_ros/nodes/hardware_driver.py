@@ -337,7 +337,11 @@ class HardwareDriver(LifecycleNode):
         msg.position = [state[0], state[1]]
         msg.velocity = [state[2], state[3]]
         msg.effort = [applied, 0.0]
+        tic = time.monotonic()
         self.state_pub.publish(msg)
+        took = time.monotonic() - tic
+        if took > 0.005:
+            self._warnings.warn(f'publishing a state took {took * 1e3:.0f} ms')
         self.published += 1
 
     # -- diagnostics --
