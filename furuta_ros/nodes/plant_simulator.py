@@ -47,6 +47,7 @@ MODES = ('realtime', 'lockstep')
 STATE_TOPIC = '/joint_states'
 COMMAND_TOPIC = '/effort_controller/commands'
 DISTURBANCE_TOPIC = '/disturbance'
+READERS_STEADY_S = 0.3  # the graph's readers must all be matched and unchanged this long
 _FRICTION_DEFAULTS = {'friction.enabled': False,
                       'friction.viscous_nms_per_rad': [0.0, 0.0],
                       'friction.coulomb_static_nm': [0.0, 0.0],
@@ -332,7 +333,7 @@ class PlantSimulator(Node):
             if (self.state_pub.get_subscription_count() >= self.wait_for_subscribers
                     and controller_ready):
                 if self.wait_for_subscribers or need_controller:
-                    self._wait_for_known_readers(spin_once, time.monotonic() + 2.0)
+                    self._wait_for_known_readers(spin_once, time.monotonic() + 3.0)
                     end = time.monotonic() + 0.2  # let discovery complete on both sides
                     while time.monotonic() < end:
                         spin_once(0.02)
@@ -356,9 +357,15 @@ class PlantSimulator(Node):
         writers = [(self.state_pub, STATE_TOPIC)]
         if self.clock_pub is not None:
             writers.append((self.clock_pub, '/clock'))
+        # Endpoints are discovered one by one too: all matched must also hold still for a while.
+        last_counts, steady_since = None, time.monotonic()
         while self._running() and time.monotonic() < deadline:
-            if all(writer.get_subscription_count() >= self.count_subscribers(topic)
-                   for writer, topic in writers):
+            counts = [(writer.get_subscription_count(), self.count_subscribers(topic))
+                      for writer, topic in writers]
+            if counts != last_counts:
+                last_counts, steady_since = counts, time.monotonic()
+            matched = all(have >= known for have, known in counts)
+            if matched and time.monotonic() - steady_since >= READERS_STEADY_S:
                 return True
             spin_once(0.01)
         return False
