@@ -261,3 +261,37 @@ def test_lifecycle_transitions_gate_publishing_and_torque(rig_factory):
     assert change(Transition.TRANSITION_CLEANUP)
     _, _, values = rig.wait_for_status(lambda s: s[2]['state'] == 'unconfigured')
     assert values['state'] == 'unconfigured' and values['link'] == 'closed'
+
+
+def test_the_estop_latches_zero_torque_until_reset(rig_factory):
+    rig = rig_factory(autostart=False)
+    rig.activate_when_watched()
+    rig.wait_for_push()
+    response = rig.trigger('estop')
+    assert response.success
+    pressed = time.time()
+    level, message, _ = rig.wait_for_status(lambda s: 'estop' in s[2]['faults'])
+    assert level == 2 and 'e-stop' in message
+    rig.peer.spin_for(0.5)
+    later = [s for s in rig.states if seconds(s) > pressed + 0.05]
+    assert later and all(s.effort[0] == 0.0 for s in later)
+    assert 'estop' in rig.recover().message
+    count = len(rig.states)
+    assert rig.peer.wait_until(lambda: any(s.effort[0] != 0.0 for s in rig.states[count:]), 5.0)
+
+
+def test_garbage_dropped_and_truncated_answers_are_absorbed(rig_factory):
+    """The fake's link faults cost exchanges, never the link: no fault, the loop goes on."""
+    rig = rig_factory()
+    _, _, before = rig.wait_for_status(lambda s: s[2]['state'] == 'active'
+                                       and 'exchanges' in s[2], 30.0)
+    for kind in ('garbage', 'drop', 'truncate'):
+        rig.set_fault(kind)  # the next 3 answers
+        rig.peer.spin_for(0.5)
+    _, _, after = rig.wait_for_status(
+        lambda s: int(s[2].get('short_answers', 0)) > int(before['short_answers']))
+    assert int(after['bad_answers']) >= int(before['bad_answers']) + 1  # garbage: out of step
+    assert int(after['timeouts']) >= int(before['timeouts']) + 3  # dropped
+    assert int(after['short_answers']) >= int(before['short_answers']) + 1  # truncated
+    assert 'link' not in after['faults'] and after['link'] == 'open'
+    assert int(after['exchanges']) > int(before['exchanges']) + 500
