@@ -160,25 +160,21 @@ class HardwareDriver(LifecycleNode):
 
     def on_cleanup(self, state):
         """Zero torque and close the port."""
-        self._send_zero()
-        self._disconnect()
-        self.lifecycle_state = 'unconfigured'
-        return SUCCESS
+        return self._release_port('unconfigured')
 
     def on_shutdown(self, state):
         """Zero torque and close the port."""
-        self.active = False
-        self._send_zero()
-        self._disconnect()
-        self.lifecycle_state = 'finalized'
-        return SUCCESS
+        return self._release_port('finalized')
 
     def on_error(self, state):
         """Zero torque and close the port: back to unconfigured."""
+        return self._release_port('unconfigured')
+
+    def _release_port(self, next_state):
         self.active = False
         self._send_zero()
         self._disconnect()
-        self.lifecycle_state = 'unconfigured'
+        self.lifecycle_state = next_state
         return SUCCESS
 
     # -- the port --
