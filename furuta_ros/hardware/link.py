@@ -165,10 +165,6 @@ class DeviceClient:
         self._stamp_rejections = 0
         self._last_stamp_us = stamp_us
 
-    def failures(self):
-        """Return the number of failed exchanges."""
-        return self.timeouts + self.short_answers + self.bad_answers
-
 
 def open_pty(link_path):
     """

@@ -24,7 +24,6 @@ import struct
 START = b'\x10\x02'
 PACKET_SIZE = 11
 RESET, STEP, STEP_PID = 0, 1, 2
-COMMANDS = (RESET, STEP, STEP_PID)
 DUTY_MAX = 65535
 ANSWER = struct.Struct('<ffffL?H')
 ANSWER_SIZE = ANSWER.size  # 23

@@ -213,7 +213,6 @@ class FakeDevice(Node):
         self._publish_truth()
         if time.monotonic() >= self._reconnect_at:
             self._open()
-            self._fault = 'none'
             self._end_fault()
             self.get_logger().info(f'reconnected: {self.port} -> {self.slave_path}')
 

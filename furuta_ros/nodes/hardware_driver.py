@@ -33,7 +33,8 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .plant_simulator import COMMAND_TOPIC, STATE_TOPIC
-from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
+from .runtime import declare, parameter_values, reject_undeclared, run_node, spin_until
+from .runtime import ThrottledWarnings
 from ..core.contract import InvalidMessage, JOINT_NAMES, torque_from_command
 from ..core.params import load_parameters, ParameterError, require_float, require_int
 from ..core.timing import LatencyHistogram, LoopStats
@@ -80,8 +81,6 @@ class HardwareDriver(LifecycleNode):
         self._reconnect_at = None
         self._last_answer_s = None  # monotonic time of the newest valid answer
         self._command, self._command_ns = None, None
-        self._arm_speed = 0.0
-        self._applied = 0.0
         self._state = None  # the newest measured (q0, q1, dq0, dq1)
         self.published = 0
 
@@ -197,7 +196,6 @@ class HardwareDriver(LifecycleNode):
             self.client.exchange(protocol.pack_step(False, 0))
         except LinkError:
             pass
-        self._applied = 0.0
 
     def _lose_link(self, error):
         self.supervisor.latch('link', str(error))
@@ -264,14 +262,7 @@ class HardwareDriver(LifecycleNode):
         while rclpy.ok(context=self.context) and self.lifecycle_state != 'finalized':
             k += 1
             deadline = start + k * period
-            # At least one spin a cycle, even a late one: an exchange can take longer than a
-            # period, and a loop that only spins while it is early never takes a command then.
-            executor.spin_once(timeout_sec=0.0)
-            while True:
-                remaining = deadline - time.monotonic_ns()
-                if remaining <= 0:
-                    break
-                executor.spin_once(timeout_sec=remaining * 1e-9)
+            spin_until(lambda timeout_s: executor.spin_once(timeout_sec=timeout_s), deadline)
             now = time.monotonic_ns()
             if now - deadline > period:
                 k = (now - start) // period  # a missed tick is not made up for
@@ -296,7 +287,8 @@ class HardwareDriver(LifecycleNode):
         age = None if self._command_ns is None else (now_ns - self._command_ns) * 1e-9
         wanted = self.supervisor.torque(self._command if self.active else None, age,
                                         self._last_arm_angle())
-        duty, applied = self.motor.duty_for(wanted, self._arm_speed) if wanted else (0.0, 0.0)
+        arm_speed = self._state[2] if self._state is not None else 0.0
+        duty, applied = self.motor.duty_for(wanted, arm_speed) if wanted else (0.0, 0.0)
         negative, duty_u16 = protocol.duty_of(duty)
         sent = protocol.Command(protocol.STEP, negative=negative, duty=duty_u16)
         tic = time.monotonic()
@@ -316,10 +308,8 @@ class HardwareDriver(LifecycleNode):
                                               f'{self.client.last_error}')
             return
         self._last_answer_s = time.monotonic()
-        self._applied = applied
         state = state_from_answer(answer, self.limits)
         self._state = state
-        self._arm_speed = state[2]
         self.supervisor.observe(state, now_ns * 1e-9, applied)
         if self.active:
             self._publish_state(state, applied)

@@ -34,7 +34,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import qos
-from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
+from .runtime import declare, parameter_values, reject_undeclared, run_node, spin_until
+from .runtime import ThrottledWarnings
 from ..core import disturbance
 from ..core.contract import (
     InvalidMessage, JOINT_NAMES, joint_torques, torque_from_command, wrap_angle)
@@ -115,8 +116,8 @@ class PlantSimulator(Node):
         self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
                           if self.publish_clock else None)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
-        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
-                                 qos.COMMAND_PLANT)
+        self.command_sub = self.create_subscription(Float64MultiArray, COMMAND_TOPIC,
+                                                    self._on_command, qos.COMMAND_PLANT)
         self.create_subscription(JointState, DISTURBANCE_TOPIC, self._on_disturbance,
                                  qos.DISTURBANCE_PLANT)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -303,11 +304,7 @@ class PlantSimulator(Node):
         while self._running():
             k += 1
             deadline = start + k * period
-            while True:
-                remaining = deadline - time.monotonic_ns()
-                if remaining <= 0:
-                    break
-                spin_once(remaining * 1e-9)
+            spin_until(spin_once, deadline)
             now = time.monotonic_ns()
             served = self._command_seq > seq_published
             tau = self._applied_torque(now)
@@ -328,7 +325,9 @@ class PlantSimulator(Node):
         deadline = time.monotonic() + self.peer_timeout_s
         while self._running() and time.monotonic() < deadline:
             controller_ready = not need_controller or (
-                self.count_publishers(COMMAND_TOPIC) > 0
+                # Matched, not just seen: a command sent before our reader has matched its
+                # writer is lost, and in lockstep that costs a period of zero torque.
+                self.command_sub.get_publisher_count() > 0
                 and self._controller_reads_states())
             if (self.state_pub.get_subscription_count() >= self.wait_for_subscribers
                     and controller_ready):

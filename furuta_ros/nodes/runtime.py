@@ -79,6 +79,19 @@ class ThrottledWarnings:
             self.logger.warning(f'{reason} ({self.counts[kind]} of this kind so far)')
 
 
+def spin_until(spin_once, deadline_ns):
+    """
+    Spin (``spin_once(timeout_s)``) until a monotonic deadline, and at least once.
+
+    A deadline loop whose cycle ran late would otherwise take no callback in that cycle: a
+    driver whose serial exchange outlasts its period then never took a command at all.
+    """
+    remaining = deadline_ns - time.monotonic_ns()
+    spin_once(max(remaining, 0) * 1e-9)
+    while (remaining := deadline_ns - time.monotonic_ns()) > 0:
+        spin_once(remaining * 1e-9)
+
+
 def make_executor(kind='events'):
     """Return an executor: ``events`` (rclpy.experimental.EventsExecutor) or ``single``."""
     if kind == 'events':
