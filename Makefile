@@ -5,6 +5,10 @@ PYTHON ?= python3
 OUT ?= out
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# The real ros2 CLI and launch (upstream Jazzy), as an offline bundle beside the project: the
+# tests of the ROS user's paths use it (test/ros2_tools.py); without it they skip.
+ROS2TOOLS ?= $(wildcard ../shared/ros2tools/install.sh)
+ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
 .PHONY: demo test bench bench-graph bench-bag bench-batch lint clean
 
@@ -20,8 +24,11 @@ demo: $(STAMP)
 	$(VENV)/bin/furuta-ros experiment qube --out $(OUT)/qube
 	$(VENV)/bin/furuta-ros experiment robustness --out $(OUT)/robustness
 
-test: $(STAMP)
-	$(PY) -m pytest -q test
+$(abspath $(VENV))/ros2tools.env: $(STAMP) $(ROS2TOOLS)
+	bash $(ROS2TOOLS) $(VENV)
+
+test: $(STAMP) $(ROS2TOOLS_ENV)
+	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q test
 
 bench: $(STAMP)
 	$(PY) bench/bench_sim.py

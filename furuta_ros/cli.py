@@ -33,8 +33,13 @@ def _experiment(args):
 
 
 def _run(args):
+    from .core.params import ParameterError
     from .tools.run import main as run_main
-    return run_main(args)
+    try:
+        return run_main(args)
+    except (ParameterError, FileNotFoundError) as error:
+        print(f'furuta-ros run: error: {error}', file=sys.stderr)
+        return 2
 
 
 def _analyze(args):
@@ -113,6 +118,11 @@ def build_parser():
                      help='a reading of Table 1, or qube_servo2 (its plant, 10 V motor and '
                           'controller_qube_servo2.yaml gains)')
     run.add_argument('--friction', action='store_true', help='add the ADAMS friction model')
+    run.add_argument('--motor', help='config/motor_<MOTOR>.yaml for the simulator (default: '
+                                     "the reading's own; none: an ideal torque source)")
+    run.add_argument('--params-file', action='append', default=[], metavar='FILE',
+                     help='one more parameter file for every node, above the scenario '
+                          '(repeatable; docs: parameter precedence)')
     run.add_argument('--out', help='write run.json, states.npz and the node logs here')
     run.add_argument('--record', metavar='BAG', help='record every topic into this bag '
                                                      '(rosbag2 MCAP layout)')

@@ -1,6 +1,5 @@
 """The package as a ROS 2 install sees it: colcon build, ros2 run layout, ament index, launch."""
 
-import ast
 import os
 import shutil
 import subprocess
@@ -77,39 +76,15 @@ def test_installed_executable_runs_from_lib(install):
     assert out.returncode == 2 and 'pid' in out.stdout + out.stderr
 
 
-def test_launch_file_declares_its_arguments_and_nodes():
-    """ros2 launch is not installable here: check the file's structure against the docs."""
-    path = os.path.join(ROOT, 'launch', 'sim.launch.py')
-    with open(path, encoding='utf-8') as handle:
-        tree = ast.parse(handle.read(), path)
-    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
-    names = {c.func.id for c in calls if isinstance(c.func, ast.Name)}
-    assert {'DeclareLaunchArgument', 'Node', 'LaunchDescription', 'ExecuteProcess'} <= names
-    declared = {c.args[0].value for c in calls
-                if isinstance(c.func, ast.Name) and c.func.id == 'DeclareLaunchArgument'}
-    assert declared == {'controller_type', 'mode', 'scenario', 'reading', 'motor',
-                        'params_file', 'record', 'bag'}
-    # The files its defaults and its documented QUBE example name exist.
-    for name in ('plant_pendulum_length', 'plant_qube_servo2', 'motor_none',
-                 'motor_qube_servo2', 'scenario_nominal', 'controller_qube_servo2'):
-        assert os.path.isfile(os.path.join(ROOT, 'config', name + '.yaml')), name
-    executables = {kw.value.value for c in calls if isinstance(c.func, ast.Name)
-                   and c.func.id == 'Node' for kw in c.keywords if kw.arg == 'executable'}
-    assert executables == {'controller', 'disturbance_injector', 'plant_simulator'}
-    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
-               for n in tree.body)
-
-
-def test_hardware_launch_file_declares_its_arguments_and_nodes():
-    """The hardware graph's launch file, checked the same way."""
-    path = os.path.join(ROOT, 'launch', 'hardware.launch.py')
-    with open(path, encoding='utf-8') as handle:
-        tree = ast.parse(handle.read(), path)
-    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
-    declared = {c.args[0].value for c in calls
-                if isinstance(c.func, ast.Name) and c.func.id == 'DeclareLaunchArgument'}
-    assert declared == {'port', 'controller_type', 'fake', 'autostart', 'params_file', 'record',
-                        'bag'}
-    executables = {kw.value.value for c in calls if isinstance(c.func, ast.Name)
-                   and c.func.id == 'Node' for kw in c.keywords if kw.arg == 'executable'}
-    assert executables == {'controller', 'hardware_driver', 'fake_device'}
+def test_rosdep_resolves_every_key_of_package_xml():
+    """Real rosdep, offline, against a copy of ros/rosdistro (../shared/tools/rosdep-check)."""
+    check = os.path.join(ROOT, '..', 'shared', 'tools', 'rosdep-check', 'run')
+    if not os.path.isfile(check):
+        pytest.skip('../shared/tools/rosdep-check is not beside the project')
+    env = dict(os.environ, PATH=os.path.dirname(sys.executable) + os.pathsep
+               + os.environ.get('PATH', ''))
+    out = subprocess.run(['bash', check, ROOT], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'Cannot locate rosdep definition' not in out.stdout + out.stderr
+    assert 'pip3 install -U mcap-ros2-support' in out.stdout  # the key that brings mcap

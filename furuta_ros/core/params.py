@@ -67,22 +67,39 @@ def _flatten(mapping, prefix=''):
     return flat
 
 
-def load_parameters(files, node_name):
+def _read_yaml(path):
+    """Return a YAML file's document ({} if empty), or raise ParameterError in one line."""
+    try:
+        with open(path, encoding='utf-8') as stream:
+            return yaml.safe_load(stream) or {}
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        problem = getattr(error, 'problem', None) or 'unreadable'
+        raise ParameterError(f'{path}: not valid YAML: {problem}{where}') from None
+    except UnicodeDecodeError:
+        raise ParameterError(f'{path}: not a text file') from None
+
+
+def load_parameters(files, node_name, wildcard=True):
     """
     Read the parameters a node named ``node_name`` would receive from ``files``.
 
     :param files: parameter file paths or names in ``config/``, applied in order.
-    :param node_name: the node's name (``plant_simulator``); ``/**`` entries apply to all.
+    :param node_name: the node's name (``plant_simulator``); ``/**`` entries apply to all;
+        None reads the ``/**`` entries alone.
+    :param wildcard: False reads the node's own entries alone.
     :return: dict of dotted parameter name -> value.
     """
     params = {}
     for name in files:
         path = config_path(name)
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream) or {}
+        document = _read_yaml(path)
         if not isinstance(document, dict):
             raise ParameterError(f'{path}: a parameter file is a mapping of node names')
-        for node in (WILDCARD, node_name, '/' + node_name):
+        names = ((WILDCARD,) if wildcard else ()) + (
+            (node_name, '/' + node_name) if node_name else ())
+        for node in names:
             section = document.get(node)
             if section is None:
                 continue
@@ -99,7 +116,13 @@ def section(params, prefix):
 
 
 def require_float(values, name, low=-math.inf, high=math.inf, default=None, inclusive=True):
-    """Return ``values[name]`` as a finite float in [low, high], or raise ParameterError."""
+    """
+    Return ``values[name]`` as a finite float in [low, high], or raise ParameterError.
+
+    Infinity is refused like NaN, whatever the bounds: no parameter means "forever" or "no
+    limit" by it (0 does, where a parameter has that meaning), and every node converts some of
+    its values to integer nanoseconds or sizes, which an infinity breaks.
+    """
     if name not in values:
         if default is None:
             raise ParameterError(f'missing parameter {name!r}')
@@ -108,8 +131,8 @@ def require_float(values, name, low=-math.inf, high=math.inf, default=None, incl
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f'parameter {name!r} must be a number, got {value!r}')
     value = float(value)
-    if math.isnan(value):
-        raise ParameterError(f'parameter {name!r} is NaN')
+    if not math.isfinite(value):
+        raise ParameterError(f'parameter {name!r} = {value} is not a finite number')
     inside = low <= value <= high if inclusive else low < value < high
     if not inside:
         raise ParameterError(f'parameter {name!r} = {value} outside [{low}, {high}]')

@@ -43,7 +43,7 @@ from .runtime import declare, parameter_values, reject_undeclared, run_node, Thr
 from ..core.contract import InvalidMessage, JOINT_NAMES, state_from_joint_state
 from ..core.controllers import (
     CONTROLLER_TYPES, make_controller, make_swingup, PARAMETER_PREFIX, PARAMETER_SPECS)
-from ..core.controllers import SWINGUP_SPECS
+from ..core.controllers import spec_value, SWINGUP_SPECS
 from ..core.params import load_parameters, ParameterError, require_choice, require_float
 from ..core.plant import DEFAULT_PLANT_FILE, FRICTION_DEFAULTS, PlantParams
 
@@ -221,7 +221,7 @@ class ControllerNode(Node):
             if spec is None or not name.startswith(prefixes):
                 continue  # another controller type's gain: accepted, unused
             try:
-                require_float({spec.name: value}, spec.name, spec.low, spec.high)
+                spec_value(spec, value)
             except ParameterError as error:
                 return SetParametersResult(successful=False, reason=str(error))
             updates.append((spec.kwarg, value))

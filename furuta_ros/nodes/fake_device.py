@@ -30,14 +30,13 @@ import select
 import time
 
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from . import qos
-from .runtime import declare, parameter_values, reject_undeclared, run_node
+from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from ..core.contract import JOINT_NAMES
 from ..core.motor import MotorParams
 from ..core.params import (load_parameters, ParameterError, require_choice, require_float,
@@ -215,7 +214,7 @@ class FakeDevice(Node):
 
     def drive(self, executor):
         """Answer packets as they come; advance the physics when idle (runtime.spin)."""
-        while rclpy.ok(context=self.context):
+        while running(self):
             if self.master is None:
                 self._wait_disconnected()
             else:

@@ -29,7 +29,6 @@ import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -38,7 +37,7 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
-from .runtime import spin_until, ThrottledWarnings, wait_for_acks
+from .runtime import running, spin_until, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
 from ..core.contract import InvalidMessage, JOINT_NAMES, joint_torques, wrap_angle
 from ..core.motor import MotorParams
@@ -293,7 +292,7 @@ class PlantSimulator(Node):
             self._done = True
 
     def _running(self):
-        return not self._stop and rclpy.ok(context=self.context)
+        return not self._stop and running(self)
 
     def _run_realtime(self, spin_once):
         # Any subscriber (a viewer, a recorder) could satisfy wait_for_subscribers before the

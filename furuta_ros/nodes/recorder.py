@@ -22,12 +22,12 @@ import importlib
 import struct
 import time
 
-import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 
 from . import qos
-from .runtime import declare, parameter_values, reject_undeclared, run_node
+from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from ..bag import layout
 from ..bag.writer import QueuedBagWriter
 
@@ -70,11 +70,28 @@ def bag_qos(profile):
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
 
 
+class _TakenHere(CallbackGroup):
+    """The subscriptions drive() takes itself: an executor never waits on them nor takes."""
+
+    def can_execute(self, entity):
+        """Return False: rclpy's executors then leave the entity out of their wait set."""
+        return False
+
+    def beginning_execution(self, entity):
+        """Never begin."""
+        return False
+
+    def ending_execution(self, entity):
+        """Nothing began."""
+
+
 class Recorder(Node):
     """The recorder node (see the module docstring)."""
 
     def __init__(self):
         super().__init__('recorder')
+        self._taken_here = _TakenHere()
+        self.executor_kind = 'single'  # honours _TakenHere (the events executor would not)
         names = []
         for name, default, description in (
                 ('topics', DEFAULT_TOPICS, 'topics to record'),
@@ -128,7 +145,8 @@ class Recorder(Node):
         self.counts[topic] = 0
         # The callback never runs: drive() takes the messages itself, /clock last.
         subscription = self.create_subscription(message_class(type_name), topic,
-                                                lambda _msg: None, qos, raw=True)
+                                                lambda _msg: None, qos, raw=True,
+                                                callback_group=self._taken_here)
         self._drained.append((topic, type_name, subscription))
         self._drained.sort(key=lambda entry: entry[0] == '/clock')
 
@@ -162,12 +180,14 @@ class Recorder(Node):
         self.writer.add_topic(topic, type_name, profiles, type_hash)
         self._registered.add(topic)
 
-    def drive(self, _executor):
+    def drive(self, executor):
         """Drain the subscriptions every poll_period_s until shutdown or idle (runtime.spin)."""
         next_discovery = 0.0
-        while rclpy.ok(context=self.context) and not self.finished():
+        while running(self) and not self.finished():
             if not self._take_all(self._sim_time):
-                time.sleep(self.poll_period_s)
+                # The parameter services (ros2 param get /recorder ...) are served here; the
+                # subscriptions are not the executor's (_TakenHere).
+                executor.spin_once(timeout_sec=self.poll_period_s)
             if self._pending and time.monotonic() >= next_discovery:
                 self._discover()
                 next_discovery = time.monotonic() + self.discovery_period_s
@@ -231,7 +251,11 @@ class Recorder(Node):
         return history[index][1] if index >= 0 else 0
 
     def close(self):
-        """Close the bag: queued messages, summary, metadata.yaml."""
+        """Close the bag: what DDS still holds for us, queued messages, summary, metadata.yaml."""
+        # On SIGINT or SIGTERM too: rclpy is still up here (runtime.run_node), and what the
+        # writers have had acknowledged is in our readers' queues.
+        while self._take_all(self._sim_time):
+            pass
         self.writer.close()
         total = sum(self.counts.values())
         self.get_logger().info(f'closed {self.output}: {total} messages '

@@ -7,14 +7,21 @@ the default executor, but its ``spin()`` busy-loops and ignores signals; bounded
 """
 
 import math
+import os
 import re
+import signal
+import socket
 import sys
+import threading
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from ..core.contract import InvalidMessage, torque_from_command
@@ -23,6 +30,84 @@ from ..core.params import ParameterError
 EXECUTORS = ('events', 'single')
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+
+
+# Set by SIGINT or SIGTERM: every loop of a node checks it (``running``), so the node finishes
+# its cycle, closes (zero torque, last log lines, files) while its context is still valid, and
+# only then shuts rclpy down. rclpy's own handlers shut the context down from the signal
+# handler instead: every publish, log or take still under way then fails ("publisher's context
+# is invalid", "Failed to publish log message to rosout", a FATAL in a callback).
+STOP = threading.Event()
+STOPPING_ACK_S = 0.3  # how long a stopping node waits for its readers' acknowledgements
+FORCE_AFTER_S = 2.0  # a signal this long after the first interrupts a node that hangs
+
+
+def running(node):
+    """Return True while no stop was asked for and the node's context is up."""
+    return not STOP.is_set() and rclpy.ok(context=node.context)
+
+
+def _on_stop_signal(signum, _frame):
+    first = getattr(_on_stop_signal, 'first', None)
+    if first is None:
+        _on_stop_signal.first = time.monotonic()
+    elif time.monotonic() - first > FORCE_AFTER_S:
+        # A terminal's Ctrl-C reaches a launch's nodes twice (the terminal, then launch):
+        # only a signal well after the first one forces the way out.
+        raise KeyboardInterrupt
+    STOP.set()
+
+
+def install_stop_handlers():
+    """Make SIGINT and SIGTERM ask for a clean stop (``STOP``) instead of killing rclpy."""
+    STOP.clear()
+    _on_stop_signal.first = None
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, _on_stop_signal)
+    _StopWatch.start()
+
+
+class _StopWatch:
+    """
+    A thread that sees a stop signal even while the main thread is inside the middleware.
+
+    Python runs a signal handler only between bytecodes of the main thread, so a main thread
+    blocked in a C++ call would never see the signal. The wake-up fd is written by the C-level
+    handler at once: this thread then sets ``STOP`` itself and, should the node still not be on
+    its way out (``close()`` not begun within ``STUCK_S``) or hang in rclpy's teardown after
+    ``close()`` (``TEARDOWN_S``), ends the process with one line on stderr.
+    """
+
+    STUCK_S = 2.0
+    TEARDOWN_S = 0.5
+    closing = threading.Event()
+    closed = threading.Event()
+    _socket = None
+
+    @classmethod
+    def start(cls):
+        if cls._socket is not None:
+            return
+        cls._socket, writer = socket.socketpair()
+        writer.setblocking(False)
+        cls._writer = writer  # kept open for the life of the process
+        signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+        threading.Thread(target=cls._watch, name='stop_watch', daemon=True).start()
+
+    @classmethod
+    def _watch(cls):
+        cls._socket.recv(1)
+        STOP.set()
+        if not cls.closing.wait(cls.STUCK_S):
+            cls._exit(1, f'no clean stop within {cls.STUCK_S:g} s of the signal')
+        cls.closed.wait()
+        time.sleep(cls.TEARDOWN_S)
+        cls._exit(0, f'rclpy teardown took over {cls.TEARDOWN_S:g} s after close')
+
+    @staticmethod
+    def _exit(code, reason):
+        print(f'[WARN] stop: {reason}: exiting', file=sys.stderr, flush=True)
+        os._exit(code)
 
 
 def declare(node, name, default, description, read_only=False):
@@ -115,6 +200,8 @@ def wait_for_acks(node, publishers, timeout_s=5.0):
     """
     if not rclpy.ok(context=node.context):
         return False
+    if STOP.is_set():
+        timeout_s = min(timeout_s, STOPPING_ACK_S)  # asked to stop: within a second in all
     deadline = time.monotonic() + timeout_s
     acked = True
     for publisher in publishers:
@@ -173,19 +260,47 @@ def spin(node, executor_kind='events', done=None):
         drive = getattr(node, 'drive', None)
         if drive is not None:
             drive(executor)
-        while rclpy.ok() and not (done is not None and done()):
+        while running(node) and not (done is not None and done()):
             executor.spin_once(timeout_sec=0.05)
     finally:
         executor.remove_node(node)
+        executor.shutdown(timeout_sec=1.0)
+
+
+def startup_error(error):
+    """Return the one line that reports a start-up mistake, or None if ``error`` is no such."""
+    if isinstance(error, ParameterError):
+        return f'invalid parameters: {error}'
+    if isinstance(error, ParameterException):
+        # rclpy's own: a value of the wrong type (rate_hz:=abc, 1000 for a double), ...
+        return f'invalid parameters: {error}'.replace('\n', ' ')
+    if isinstance(error, RCLError) and 'param' in str(error).lower():
+        # rcl's parser: a --params-file that is not a parameter file. Its message carries
+        # rcl's error stack on several lines; the first says what and where.
+        return f'invalid parameters: {str(error).splitlines()[0]}'
+    return None
+
+
+def _fail(line):
+    print(f'[ERROR] {line}', file=sys.stderr, flush=True)
+    return 2
 
 
 def run_node(factory, args=None):
     """
     Run a node the Jazzy way: init, build, spin, clean up; return the process exit code.
 
-    Invalid parameters end the process with code 2 and one clear error line.
+    Invalid parameters end the process with code 2 and one clear error line. SIGINT and
+    SIGTERM end it with code 0: the node closes (``close()``) while rclpy is still up.
     """
-    rclpy.init(args=args)
+    install_stop_handlers()
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as error:
+        line = startup_error(error)
+        if line is None:
+            raise
+        return _fail(line)
     node = None
     code = 0
     try:
@@ -194,14 +309,19 @@ def run_node(factory, args=None):
         code = getattr(node, 'exit_code', 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ParameterError as error:
-        print(f'[ERROR] invalid parameters: {error}', file=sys.stderr, flush=True)
-        code = 2
+    except (ParameterError, ParameterException, RCLError) as error:
+        line = startup_error(error)
+        if line is None or node is not None:
+            raise
+        code = _fail(line)
     finally:
+        _StopWatch.closing.set()
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+        _StopWatch.closed.set()
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code

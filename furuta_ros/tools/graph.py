@@ -2,13 +2,14 @@
 ``furuta-ros run``: the node graph as separate OS processes, supervised, on a private domain.
 
 Each node is started as ``ros2 run`` would start it (the installed executable, with
-``--ros-args --params-file ...``), on a ROS domain leased for this run (a lock file per domain
-id, so two runs on one machine never share one) with discovery kept on localhost. The supervisor
+``--ros-args --params-file`` and its parameters after precedence: tools/compose.py), on a ROS
+domain leased for this run (a lock file per domain id, so two runs on one machine never share
+one) with discovery kept on localhost. The supervisor
 is itself a small rclpy node that collects /joint_states and the commands, so a run reports its
 outcome (balanced or fell, the paper's metrics) without a recorder.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import fcntl
 import os
 import shutil
@@ -20,8 +21,10 @@ import time
 
 import numpy as np
 
+from .compose import NodeSpec, PLANTS
 from ..core.contract import JOINT_NAMES
-from ..core.params import config_path
+
+__all__ = ['DomainLease', 'graph_environment', 'NodeSpec', 'Process', 'run_graph']
 
 PACKAGE = 'furuta_ros'
 RECORDED_TOPICS = ('/joint_states', '/effort_controller/commands', '/controller/internals',
@@ -88,34 +91,6 @@ def graph_environment(domain_id):
     return env
 
 
-@dataclass
-class NodeSpec:
-    """One process of the graph: executable name and its ROS arguments."""
-
-    name: str
-    params_files: tuple = ()
-    params: dict = field(default_factory=dict)
-
-    def command(self):
-        """Return the full command line."""
-        args = ['--ros-args']
-        for path in self.params_files:
-            args += ['--params-file', config_path(path)]
-        for key, value in self.params.items():
-            # Node-qualified: a bare -p counts as a wildcard, which a parameter file's
-            # node-specific entry overrides whatever the order.
-            args += ['-p', f'{self.name}:{key}:={_ros_value(value)}']
-        return executable(self.name) + args
-
-
-def _ros_value(value):
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (list, tuple)):
-        return '[' + ','.join(_ros_value(v) for v in value) + ']'
-    return str(value)
-
-
 class Process:
     """A started node process whose output goes to a log file."""
 
@@ -123,7 +98,8 @@ class Process:
         self.spec = spec
         self.log_path = os.path.join(log_dir, f'{spec.name}.log')
         self._log = open(self.log_path, 'w', encoding='utf-8')
-        self.popen = subprocess.Popen(spec.command(), env=env, stdout=self._log,
+        command = executable(spec.name) + spec.ros_arguments(log_dir)
+        self.popen = subprocess.Popen(command, env=env, stdout=self._log,
                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                       start_new_session=True)
 
@@ -245,7 +221,7 @@ def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None,
     """
     log_dir = log_dir or tempfile.mkdtemp(prefix='furuta_run_')
     os.makedirs(log_dir, exist_ok=True)
-    plant_names = ('plant_simulator', 'hardware_driver')
+    plant_names = PLANTS
     with DomainLease(domain_id) as lease:
         env = graph_environment(lease.domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -14,20 +14,12 @@ import sys
 
 import numpy as np
 
-from .graph import NodeSpec, run_graph
-from ..core.controllers import CONTROLLER_TYPES
+from .compose import MODES, plant_of, QUBE, RUN_READINGS, sim_graph
+from .graph import run_graph
 from ..core.metrics import FALL_LIMIT_RAD, run_outcome, swingup_metrics
-from ..core.params import config_path, load_parameters
-from ..core.plant import plant_reading_file, READINGS
+from ..core.plant import READINGS
 
-MODES = ('realtime', 'lockstep')
-
-
-def scenario_file(name):
-    """Return the parameter file of scenario ``name`` (a name in config/ or a path)."""
-    if os.path.isfile(name):
-        return name
-    return config_path(f'scenario_{name}.yaml')
+__all__ = ['graph_nodes', 'main', 'MODES', 'outcome', 'QUBE', 'run_scenario', 'RUN_READINGS']
 
 
 @dataclass
@@ -57,74 +49,12 @@ class RunOutcome:
                 'exit_codes': self.exit_codes, 'plant_summary': self.plant_summary}
 
 
-# The QUBE-Servo 2 runs as a reading of its own: its plant for every node, its motor for the
-# simulator, its gains for the controller (README, "QUBE-Servo 2").
-QUBE = 'qube_servo2'
-RUN_READINGS = READINGS + (QUBE,)
-
-
-def reading_files(reading, friction=False):
-    """Return (plant files for all nodes, the simulator's own, the controller's own)."""
-    if reading == QUBE:
-        return (('plant_qube_servo2.yaml',), ('motor_qube_servo2.yaml',),
-                ('controller_qube_servo2.yaml',))
-    return ((plant_reading_file(reading),) + (('friction_adams.yaml',) if friction else ()),
-            (), ())
-
-
 def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=None,
-                reading=READINGS[0], friction=False, extra=None, record=None):
-    """
-    Return the NodeSpecs of one run.
-
-    :param extra: {node name: {parameter: value}} added last (they win).
-    :param record: a bag directory to record the run into (adds the recorder).
-    """
-    scenario_path = scenario_file(scenario)
-    plant_files, simulator_files, controller_files = reading_files(reading, friction)
-    lockstep = mode == 'lockstep'
-    # Subscribers the plant waits for: controller, the injector's first look, the supervisor
-    # (and the recorder).
-    # An arm reference (a scenario with an arm_reference section) adds its first look too.
-    tracking = bool(load_parameters([scenario_path], 'arm_reference'))
-    plant_params = {'mode': mode,
-                    'wait_for_subscribers': 3 + (1 if record else 0) + (1 if tracking else 0)}
-    if duration_s is not None:
-        plant_params['duration_s'] = float(duration_s)
-    if lockstep:
-        plant_params['command_timeout_s'] = 1.0  # wall time to wait for each answer
-    extra = extra or {}
-    # The controller times itself by the states' stamps and reads no clock, so it needs no
-    # /clock subscription even in lockstep; the injector's timer runs on sim time there.
-    nodes = [
-        NodeSpec('controller', plant_files + ('controller.yaml',) + controller_files
-                 + (scenario_path,),
-                 {'controller_type': controller, **extra.get('controller', {})}),
-        # In lockstep the simulation can outrun the wall clock many times over: publish the
-        # events 5 s of sim time ahead so a busy machine cannot make one arrive late.
-        NodeSpec('disturbance_injector', ('disturbance_injector.yaml', scenario_path),
-                 {'use_sim_time': lockstep, **({'lookahead_s': 5.0} if lockstep else {}),
-                  **extra.get('disturbance_injector', {})}),
-        NodeSpec('plant_simulator', plant_files + simulator_files
-                 + ('plant_simulator.yaml', scenario_path),
-                 {**plant_params, **extra.get('plant_simulator', {})}),
-    ]
-    if tracking:
-        nodes.insert(1, NodeSpec('arm_reference', (scenario_path,),
-                                 {'use_sim_time': lockstep,
-                                  **({'lookahead_s': 2.0} if lockstep else {}),
-                                  **extra.get('arm_reference', {})}))
-    if record:
-        custom = [f'scenario={os.path.splitext(os.path.basename(scenario))[0]}',
-                  f'controller={controller}', f'mode={mode}', f'reading={reading}',
-                  f'friction={str(friction).lower()}']
-        # The recorder closes the bag by itself once the stream has stopped: whatever it
-        # still had to take from DDS when the plant finished is then in the bag.
-        nodes.insert(0, NodeSpec('recorder', (), {'output': os.path.abspath(record),
-                                                  'use_sim_time': lockstep,
-                                                  'stop_after_idle_s': 3.0,
-                                                  'custom_data': custom}))
-    return nodes
+                reading=READINGS[0], friction=False, extra=None, record=None, motor=None,
+                params_files=()):
+    """Return the NodeSpecs of one ``furuta-ros run`` (compose.sim_graph, supervised)."""
+    return sim_graph(scenario, controller, mode, duration_s, reading, friction, motor,
+                     params_files, record, extra=extra, supervised=True)
 
 
 def outcome(graph, scenario, controller, mode, reading, expected_states=None):
@@ -160,12 +90,12 @@ def plant_summary(logs):
 
 def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                  reading=READINGS[0], friction=False, extra=None, stream=None, log_dir=None,
-                 domain_id=None, record=None):
+                 domain_id=None, record=None, motor=None, params_files=()):
     """Run one scenario through the graph (recorded into ``record`` if given)."""
     nodes = graph_nodes(scenario, controller, mode, duration_s, reading, friction, extra,
-                        record)
-    plant = load_parameters(nodes[-1].params_files, 'plant_simulator')
-    duration = duration_s if duration_s is not None else plant.get('duration_s', 10.0)
+                        record, motor, params_files)
+    plant = plant_of(nodes).parameters()
+    duration = plant.get('duration_s', 10.0)
     timeout = 60.0 + (duration or 3600.0) * (20.0 if mode == 'lockstep' else 2.0)
     graph = run_graph(nodes, timeout_s=timeout, stream=stream, log_dir=log_dir,
                       domain_id=domain_id)
@@ -176,11 +106,10 @@ def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=No
 
 def main(args):
     """Handle ``furuta-ros run``; return the exit code."""
-    if args.controller not in CONTROLLER_TYPES:
-        raise SystemExit(f'unknown controller {args.controller!r}')
     result = run_scenario(args.scenario, args.controller, args.mode, args.duration,
                           args.reading, args.friction, stream=sys.stderr, log_dir=args.out,
-                          record=args.record)
+                          record=args.record, motor=args.motor,
+                          params_files=tuple(args.params_file))
     row = result.row()
     if 'time_to_upright_s' in row:
         upright = row['time_to_upright_s']

@@ -34,10 +34,18 @@ class Spec:
     description: str
     choices: tuple = ()
     runtime: bool = False  # safe to change while running (a gain, not a size)
+    open_low: bool = False  # low itself is refused (the law divides by it, or needs it > 0)
+    open_high: bool = False
 
 
-def _f(name, default, description, low=0.0, high=math.inf, kwarg=None, runtime=True):
-    return Spec(name, kwarg or name, 'float', low, high, default, description, runtime=runtime)
+def _f(name, default, description, low=0.0, high=math.inf, kwarg=None, runtime=True,
+       open_low=False, open_high=False):
+    return Spec(name, kwarg or name, 'float', low, high, default, description, runtime=runtime,
+                open_low=open_low, open_high=open_high)
+
+
+def _positive(name, default, description, **kwargs):
+    return _f(name, default, description, open_low=True, **kwargs)
 
 
 _TORQUE_SCALE = _f('torque_scale', 1.0,
@@ -53,18 +61,20 @@ _INIT = (
 
 _DUAL_ANN = (
     Spec('hidden_neurons', 'hidden_neurons', 'int', 1, 1000, 7, 'H, SHL hidden neurons (4.2)'),
-    _f('lambda', 10.0, 'lambda of r (10), 1/s', kwarg='lam'),
-    _f('kv', 1.0, 'Kv of (18), N*m*s/rad'),
+    _positive('lambda', 10.0, 'lambda of r (10), 1/s', kwarg='lam'),
+    _positive('kv', 1.0, 'Kv of (18), N*m*s/rad'),
     _f('f_w', 100.0, 'Fw of (25)'),
     _f('f_v', 50.0, 'Fv of (25)'),
     _f('k', 1.0, 'e-modification gain k of (25)'),
     _f('f_b', 5.0, 'F_B of (32)'),
     _f('f_alpha', 2.0, 'F_alpha of (32)'),
     _f('k_alpha', 1.0, 'k_alpha of (32)'),
-    _f('delta', 2.0, 'delta of r_e (32), 1/s'),
-    _f('p', 0.02, 'p of alpha_bar (33), rad (not in the paper)'),
-    _f('eps', 0.01, 'epsilon of alpha_bar (33), rad (not in the paper)'),
-    _f('e1_delay_s', 0.01, 'delay of e1_delay in (45), s (not in the paper)', runtime=False),
+    _positive('delta', 2.0, 'delta of r_e (32), 1/s'),
+    _positive('p', 0.02, 'p of alpha_bar (33), rad (not in the paper)'),
+    _positive('eps', 0.01, 'epsilon of alpha_bar (33), rad (not in the paper)'),
+    # At most 1 s: the delay line holds one sample per control period.
+    _f('e1_delay_s', 0.01, 'delay of e1_delay in (45), s (not in the paper)', high=1.0,
+       runtime=False),
     _f('accel_filter_tau_s', 0.005, 'low-pass time constant of the arm-acceleration estimate',
        runtime=False),
     _f('sign_gain', 1.0, 'gain of sign(r) in U2 (48), N*m'),
@@ -80,10 +90,10 @@ _DUAL_ANN = (
 
 _MORENO = (
     Spec('hidden_neurons', 'hidden_neurons', 'int', 1, 1000, 10, 'L, hidden neurons'),
-    _f('kp', 1.05, 'kp of (41)'),
+    _positive('kp', 1.05, 'kp of (41)'),
     _f('delta', 0.035, 'delta of sign(y) in (41), N*m'),
-    _f('delta1', 3.0, 'Delta_1 of (42) (arm), 1/s'),
-    _f('delta2', 8.0, 'Delta_2 of (42) (pendulum), 1/s'),
+    _positive('delta1', 3.0, 'Delta_1 of (42) (arm), 1/s'),
+    _positive('delta2', 8.0, 'Delta_2 of (42) (pendulum), 1/s'),
     _f('alpha', 1.0, 'alpha, e-modification gain'),
     _f('n_gain', 1.05, 'N, output-layer adaptation gain'),
     _f('r_gain', 8.53, 'R, input-layer adaptation gain'),
@@ -94,10 +104,10 @@ _MORENO = (
 
 _SICARD = (
     Spec('hidden_neurons', 'hidden_neurons', 'int', 1, 1000, 6, 'hidden neurons'),
-    _f('lambda', 0.5, 'lambda of s (44)', 0.0, 1.0, kwarg='lam'),
-    _f('psi1', 20.0, 'psi_1 of (44) (arm), 1/s'),
-    _f('psi2', 30.0, 'psi_2 of (44) (pendulum), 1/s'),
-    _f('kd', 1.757, 'kD of (43)'),
+    _f('lambda', 0.5, 'lambda of s (44)', 0.0, 1.0, kwarg='lam', open_low=True, open_high=True),
+    _positive('psi1', 20.0, 'psi_1 of (44) (arm), 1/s'),
+    _positive('psi2', 30.0, 'psi_2 of (44) (pendulum), 1/s'),
+    _positive('kd', 1.757, 'kD of (43)'),
     _f('learning_rate', 1.0, 'back-propagation learning rate (not in the paper)',
        runtime=False),
     _TORQUE_SCALE,
@@ -106,22 +116,22 @@ _SICARD = (
 _LQR = (
     Spec('q_diag', 'q_diag', 'floats', 0.0, math.inf, (4.0, 400.0, 1.0, 0.25),
          'diagonal of Q for [q0, q1, dq0, dq1]', runtime=False),
-    _f('r_weight', 0.25, 'R, weight of u^2', runtime=False),
+    _positive('r_weight', 0.25, 'R, weight of u^2', runtime=False),
 )
 
 # The swing-up supervisor's parameters (``mode: swingup``), under the prefix ``swingup``.
 SWINGUP_SPECS = (
-    _f('k_energy', 50.0, 'energy gain k_E of the swing-up law, rad/s^2 per J'),
-    _f('max_arm_acceleration', 50.0, 'bound of the arm acceleration it asks for, rad/s^2'),
+    _positive('k_energy', 50.0, 'energy gain k_E of the swing-up law, rad/s^2 per J'),
+    _positive('max_arm_acceleration', 50.0, 'bound of the arm acceleration it asks for, rad/s^2'),
     _f('energy_margin', 0.05, 'energy target above upright, fraction of the swing', 0.0, 1.0,
-       runtime=False),
+       runtime=False, open_high=True),
     _f('arm_kp', 0.0, 'arm centring while swinging, rad/s^2 per rad'),
     _f('arm_kd', 0.0, 'arm damping while swinging, rad/s^2 per rad/s'),
-    _f('catch_deg', 20.0, 'catch region: |q1| below this (deg) ...', 0.0, 180.0,
-       runtime=False),
-    _f('catch_energy', 0.1, '... with |E| below this fraction of the swing', runtime=False),
-    _f('release_deg', 45.0, 'swing up again beyond this |q1| (deg)', 0.0, 180.0,
-       runtime=False),
+    _positive('catch_deg', 20.0, 'catch region: |q1| below this (deg) ...', high=180.0,
+              runtime=False),
+    _positive('catch_energy', 0.1, '... with |E| below this fraction of the swing', runtime=False),
+    _positive('release_deg', 45.0, 'swing up again beyond this |q1| (deg)', high=180.0,
+              runtime=False),
 )
 
 PARAMETER_SPECS = {
@@ -134,9 +144,26 @@ PARAMETER_PREFIX = {'dual_ann': 'dual_ann', 'sign': 'dual_ann', 'shl': 'dual_ann
 _CORRECTIVE = {'dual_ann': 'tanh', 'sign': 'sign', 'shl': 'none'}
 
 
+def spec_value(spec, value):
+    """
+    Return ``value`` checked against ``spec``, or raise ParameterError.
+
+    The one check of a controller parameter: at start-up (``controller_kwargs``) and for
+    ``ros2 param set`` (the controller node) alike, so both accept and refuse the same values.
+    """
+    if spec.kind == 'float':
+        number = require_float({spec.name: value}, spec.name, spec.low, spec.high)
+        if (spec.open_low and number == spec.low) or (spec.open_high and number == spec.high):
+            raise ParameterError(f'parameter {spec.name!r} = {number} outside '
+                                 f'{"(" if spec.open_low else "["}{spec.low}, {spec.high}'
+                                 f'{")" if spec.open_high or spec.high == math.inf else "]"}')
+        return number
+    return _value(spec, {spec.name: value})
+
+
 def _value(spec, values):
     if spec.kind == 'float':
-        return require_float(values, spec.name, spec.low, spec.high, spec.default)
+        return spec_value(spec, values.get(spec.name, spec.default))
     if spec.kind == 'int':
         return require_int(values, spec.name, spec.low, spec.high, spec.default)
     if spec.kind == 'choice':

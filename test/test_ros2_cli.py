@@ -1,0 +1,270 @@
+"""
+The ROS user's paths with the real ROS 2 tools.
+
+colcon build, ros2 run, ros2 launch, ros2 param, ros2 lifecycle, ros2 service, Ctrl-C.
+
+Every command is typed as the README gives it, against a ``colcon build`` of a copy of this
+tree, on a ROS domain leased for the test with discovery on localhost. These tests skip, and
+say why, only where neither a ROS 2 install nor the ros2tools bundle is there (ros2_tools.py).
+"""
+
+import math
+import os
+import signal
+import time
+
+from furuta_ros.core.controllers import load_controller
+from furuta_ros.core.plant import PlantParams
+from furuta_ros.core.simulate import Pulse, Scenario, simulate
+import numpy as np
+import psutil
+import pytest
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from .graph_helpers import lease, next_domain, Peer
+from .ros2_tools import colcon_build, Command, ros2, ros2_environment, unclean_lines
+
+EXECUTABLES = ('arm_reference', 'controller', 'disturbance_injector', 'fake_device',
+               'furuta-ros', 'hardware_driver', 'plant_simulator', 'recorder', 'replayer')
+LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                    reliability=ReliabilityPolicy.BEST_EFFORT)
+STOP_DEADLINE_S = 1.0  # issue 10: every node ends within 1 s of SIGINT or SIGTERM
+STOP_ROUNDS = int(os.environ.get('FURUTA_STOP_ROUNDS', '2'))  # per signal and node
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    """Return the environment of a sourced ``colcon build`` of this package."""
+    env, why_not = ros2_environment()
+    if env is None:
+        pytest.skip(why_not)
+    work = tmp_path_factory.mktemp('ws')
+    return colcon_build(env, str(work))
+
+
+@pytest.fixture
+def domain_env(workspace):
+    """Return the workspace environment on a domain of this test's own."""
+    with lease(next_domain()) as held:
+        env = dict(workspace, ROS_DOMAIN_ID=str(held.domain_id),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        yield env, held.domain_id
+
+
+@pytest.fixture
+def commands(tmp_path):
+    """Start ``ros2`` commands for one test; kill whatever of them is left at its end."""
+    started = []
+
+    def start(*args, env, name='command'):
+        command = Command(list(args), env, str(tmp_path / f'{name}_{len(started)}.log'),
+                          cwd=str(tmp_path))
+        started.append(command)
+        return command
+    yield start
+    for command in started:
+        command.close()
+
+
+def test_ros2_pkg_executables_lists_every_node(workspace):
+    out = ros2(workspace, 'pkg', 'executables', 'furuta_ros')
+    assert out.returncode == 0, out.stderr
+    assert sorted(line.split()[1] for line in out.stdout.splitlines()) == sorted(EXECUTABLES)
+
+
+def test_the_readme_launch_runs_moreno_in_lockstep_and_ends_with_the_plant(
+        domain_env, commands):
+    """README: ros2 launch ... controller_type:=moreno mode:=lockstep scenario:=disturbed."""
+    env, domain = domain_env
+    peer = Peer(domain)
+    states = peer.collect(JointState, '/joint_states', LOSSLESS)
+    try:
+        launch = commands('ros2', 'launch', 'furuta_ros', 'sim.launch.py',
+                          'controller_type:=moreno', 'mode:=lockstep', 'scenario:=disturbed',
+                          env=env, name='launch')
+        deadline = time.monotonic() + 240.0
+        while launch.popen.poll() is None and time.monotonic() < deadline:
+            peer.spin_for(0.1)
+        peer.spin_for(0.5)
+        code = launch.wait(1.0)
+    finally:
+        peer.close()
+    log = launch.output()
+    assert code == 0, log[-3000:]
+    assert unclean_lines(log) == [], log[-3000:]
+    assert '[plant_simulator]: done:' in log and 'escalating' not in log
+    plant = PlantParams.load()
+    reference = simulate(plant, load_controller('moreno', 1e-3, plant),
+                         Scenario(duration_s=10.0, disturbances=(Pulse(5.0, 0.1, 0.5),)))
+    assert reference.fell  # Moreno falls after the pulse: the time must be the offline one
+    state = np.array([(m.position[0], m.position[1], m.velocity[0], m.velocity[1])
+                      for m in states])
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in states])
+    assert len(state) == 10001
+    n = len(reference.t)
+    assert np.max(np.abs(stamps[:n] - reference.t)) < 1e-9
+    assert np.max(np.abs(state[:n, 0] - reference.state[:, 0])) < 1e-9
+    assert np.max(np.abs(state[:n, 2:] - reference.state[:, 2:])) < 1e-9
+    # The plant wraps q1 to [-pi, pi): compare the angle itself.
+    wrapped = np.angle(np.exp(1j * (state[:n, 1] - reference.state[:, 1])))
+    assert np.max(np.abs(wrapped)) < 1e-9
+    fall = np.nonzero(np.abs(state[:, 1]) > math.pi / 2)[0][0]
+    assert abs(stamps[fall] - reference.fall_time_s) < 1e-9
+
+
+def _param(env, node, name, timeout_s=30.0):
+    # A graph query can miss a node that is up (discovery: ros2tools README, item 10): retry.
+    deadline = time.monotonic() + timeout_s
+    while True:
+        out = ros2(env, 'param', 'get', node, name)
+        if out.returncode == 0 or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return out.stdout.strip().split(': ', 1)[-1].strip()
+
+
+def _wait_for_node(env, node, timeout_s=60.0):
+    _param(env, node, 'use_sim_time', timeout_s)
+
+
+def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_path):
+    """Every argument, read back with ros2 param get; param set and service calls; Ctrl-C."""
+    env, domain = domain_env
+    user = tmp_path / 'mine.yaml'
+    user.write_text('/**:\n  ros__parameters:\n    plant:\n      gravity_mps2: 9.80\n'
+                    'controller:\n  ros__parameters:\n    dual_ann:\n      f_w: 90.0\n')
+    bag = tmp_path / 'bag'
+    launch = commands('ros2', 'launch', 'furuta_ros', 'sim.launch.py', 'controller_type:=sign',
+                      'mode:=realtime', 'scenario:=disturbed', 'reading:=point_mass',
+                      'motor:=qube_servo2', 'friction:=true', f'params_file:={user}',
+                      'duration:=0', 'record:=true', f'bag:={bag}', env=env, name='launch')
+    _wait_for_node(env, '/plant_simulator')
+    _wait_for_node(env, '/controller')
+    assert _param(env, '/controller', 'controller_type') == 'sign'
+    assert _param(env, '/plant_simulator', 'mode') == 'realtime'
+    assert _param(env, '/plant_simulator', 'plant.reading') == 'point_mass'
+    assert _param(env, '/plant_simulator', 'motor.enabled') == 'True'
+    assert _param(env, '/plant_simulator', 'friction.enabled') == 'True'
+    assert _param(env, '/plant_simulator', 'duration_s') == '0.0'
+    assert _param(env, '/disturbance_injector', 'start_s') == '5.0'  # the scenario's
+    # params_file beats the scenario and the package's files, for /** and node keys alike.
+    assert _param(env, '/plant_simulator', 'plant.gravity_mps2') == '9.8'
+    assert _param(env, '/controller', 'plant.gravity_mps2') == '9.8'
+    assert _param(env, '/controller', 'dual_ann.f_w') == '90.0'
+    assert _param(env, '/recorder', 'output') == str(bag)
+
+    out = ros2(env, 'param', 'set', '/controller', 'max_torque_nm', '0.01')
+    assert out.returncode == 0 and 'successful' in out.stdout.lower(), out.stdout
+    refused = ros2(env, 'param', 'set', '/controller', 'dual_ann.kv', '0.0')
+    assert 'Setting parameter failed' in refused.stderr, refused.stdout + refused.stderr
+    assert _param(env, '/controller', 'dual_ann.kv') == '1.0'
+    peer = Peer(domain)
+    try:
+        # A subscription made after the change sees only commands published after it (the
+        # publisher is volatile); a backlog in this test process cannot mix in older ones.
+        newest = peer.collect(Float64MultiArray, '/effort_controller/commands', LATEST)
+        peer.spin_for(1.5)
+        assert newest and max(abs(m.data[0]) for m in newest) <= 0.01
+    finally:
+        peer.close()
+    for service in ('/controller/reset', '/plant_simulator/reset'):
+        out = ros2(env, 'service', 'call', service, 'std_srvs/srv/Trigger')
+        assert out.returncode == 0 and 'success=True' in out.stdout, out.stdout + out.stderr
+
+    sent = launch.interrupt(signal.SIGINT)  # Ctrl-C: the whole foreground group
+    code = launch.wait(30.0)
+    took = time.monotonic() - sent
+    log = launch.output()
+    assert code == 0, log[-3000:]
+    assert unclean_lines(log) == [], unclean_lines(log)
+    assert 'process has died' not in log and 'escalating' not in log, log[-3000:]
+    assert took < 5.0, took
+    assert (bag / 'metadata.yaml').is_file()
+
+
+def _children(popen):
+    try:
+        return psutil.Process(popen.pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def _stop_and_measure(command, signum):
+    """Stop a ``ros2 run`` as a user does: Ctrl-C to its group, or SIGTERM to the node."""
+    if signum == signal.SIGINT:
+        sent = command.interrupt(signal.SIGINT)
+    else:
+        nodes = _children(command.popen)
+        assert nodes, 'ros2 run has no child process'
+        sent = time.monotonic()
+        for node in nodes:
+            node.send_signal(signal.SIGTERM)
+    code = command.wait(10.0)
+    return code, time.monotonic() - sent, unclean_lines(command.output())
+
+
+def _run(commands, env, node, *params):
+    args = ['ros2', 'run', 'furuta_ros', node]
+    if params:
+        args += ['--ros-args'] + [item for p in params for item in ('-p', p)]
+    return commands(*args, env=env, name=node)
+
+
+def _sim_group(commands, env, tmp_path, round_name):
+    """Plant, controller, injector, arm reference and recorder, running at 1 kHz."""
+    return {
+        'recorder': _run(commands, env, 'recorder', f'output:={tmp_path}/bag_{round_name}'),
+        'controller': _run(commands, env, 'controller'),
+        'disturbance_injector': _run(commands, env, 'disturbance_injector', 'start_s:=0.5'),
+        'arm_reference': _run(commands, env, 'arm_reference'),
+        'plant_simulator': _run(commands, env, 'plant_simulator', 'wait_for_subscribers:=2'),
+    }
+
+
+def _hardware_group(commands, env, tmp_path, round_name):
+    port = f'{tmp_path}/tty_{round_name}'
+    core = os.cpu_count() - 1
+    return {
+        'fake_device': _run(commands, env, 'fake_device', f'port:={port}',
+                            f'cpu_affinity:={core}'),
+        'controller': _run(commands, env, 'controller', 'controller_type:=lqr'),
+        'hardware_driver': _run(commands, env, 'hardware_driver', f'port:={port}',
+                                'autostart:=true', f'cpu_affinity:={core}'),
+    }
+
+
+def _replayer_group(commands, env, tmp_path, round_name):
+    bags = sorted(p for p in tmp_path.glob('bag_*') if (p / 'metadata.yaml').is_file())
+    return {'replayer': _run(commands, env, 'replayer', f'bag:={bags[0]}', 'loop:=true')}
+
+
+@pytest.mark.parametrize('group, order', [
+    (_sim_group, ('disturbance_injector', 'arm_reference', 'controller', 'plant_simulator',
+                  'recorder')),
+    (_hardware_group, ('controller', 'hardware_driver', 'fake_device')),
+])
+def test_every_node_stops_cleanly_under_ros2_run(domain_env, commands, tmp_path, group, order):
+    """SIGINT (Ctrl-C) and SIGTERM to each node of a running graph: 0, no trace, within 1 s."""
+    env, _ = domain_env
+    results = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        for round_index in range(STOP_ROUNDS):
+            nodes = group(commands, env, tmp_path, f'{signum.name}{round_index}')
+            time.sleep(6.0)  # up, matched, and the loops running
+            for name in order:
+                assert nodes[name].popen.poll() is None, nodes[name].output()[-2000:]
+            for name in order:
+                results.append((name, signum.name, *_stop_and_measure(nodes[name], signum)))
+    unclean = [r for r in results if r[2] != 0 or r[3] >= STOP_DEADLINE_S or r[4]]
+    assert unclean == [], unclean
+    if group is _sim_group:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            replay = _replayer_group(commands, env, tmp_path, signum.name)['replayer']
+            time.sleep(3.0)
+            code, took, lines = _stop_and_measure(replay, signum)
+            assert (code, lines) == (0, []) and took < STOP_DEADLINE_S, replay.output()
