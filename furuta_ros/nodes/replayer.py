@@ -21,7 +21,8 @@ from rosgraph_msgs.msg import Clock
 from . import qos
 from .plant_simulator import stamp_from_ns
 from .recorder import message_class
-from .runtime import declare, parameter_values, reject_undeclared, run_node, wait_for_acks
+from .runtime import declare, parameter_values, reject_undeclared, run_node, running
+from .runtime import wait_for_acks
 from ..bag.reader import BagReader
 from ..core.params import ParameterError
 
@@ -90,7 +91,7 @@ class Replayer(Node):
         def spin_once(timeout_s):
             executor.spin_once(timeout_sec=max(timeout_s, 0.0))
         self._wait_for_subscribers(spin_once)
-        while True:
+        while running(self):
             if self.values['lockstep_reply']:
                 self._replay_lockstep(spin_once)
             else:
@@ -103,7 +104,7 @@ class Replayer(Node):
 
     def _wait_for_subscribers(self, spin_once):
         deadline = time.monotonic() + self.values['wait_for_subscribers_s']
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and running(self):
             if all(p.get_subscription_count() > 0 for p in self.replay_pubs.values()):
                 end = time.monotonic() + 0.3
                 while time.monotonic() < end:
@@ -124,20 +125,24 @@ class Replayer(Node):
         rate = self.values['rate']
         for message in self.messages:
             due = start + int((message.log_time_ns - first) / rate)
-            while True:
+            while running(self):
                 left = due - time.monotonic_ns()
                 if left <= 0:
                     break
-                spin_once(left * 1e-9)
+                spin_once(min(left * 1e-9, 0.05))
+            if not running(self):
+                return
             self._publish(message)
 
     def _replay_lockstep(self, spin_once):
         timeout_ns = int(self.values['reply_timeout_s'] * 1e9)
         for message in self.messages:
+            if not running(self):
+                return
             before = self.replies
             self._publish(message)
             deadline = time.monotonic_ns() + timeout_ns
-            while self.replies == before:
+            while self.replies == before and running(self):
                 left = deadline - time.monotonic_ns()
                 if left <= 0:
                     self.get_logger().warning(f'no reply to message {self.published}')
