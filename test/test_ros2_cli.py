@@ -104,13 +104,16 @@ def test_the_readme_launch_runs_moreno_in_lockstep_and_ends_with_the_plant(
     state = np.array([(m.position[0], m.position[1], m.velocity[0], m.velocity[1])
                       for m in states])
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in states])
-    assert len(state) == 10001
-    n = len(reference.t)
-    assert np.max(np.abs(stamps[:n] - reference.t)) < 1e-9
-    assert np.max(np.abs(state[:n, 0] - reference.state[:, 0])) < 1e-9
-    assert np.max(np.abs(state[:n, 2:] - reference.state[:, 2:])) < 1e-9
+    # This test's reader is not one the plant waits for, and may match after its first
+    # states: compare each state it got with the offline one of the same stamp.
+    index = np.round(stamps * 1000.0).astype(int)
+    assert np.array_equal(index, np.arange(index[0], 10001)) and index[0] < 5000, index[:3]
+    within = index < len(reference.t)
+    offline = reference.state[index[within]]
+    assert np.max(np.abs(stamps[within] - reference.t[index[within]])) < 1e-9
+    assert np.max(np.abs(state[within][:, [0, 2, 3]] - offline[:, [0, 2, 3]])) < 1e-9
     # The plant wraps q1 to [-pi, pi): compare the angle itself.
-    wrapped = np.angle(np.exp(1j * (state[:n, 1] - reference.state[:, 1])))
+    wrapped = np.angle(np.exp(1j * (state[within, 1] - offline[:, 1])))
     assert np.max(np.abs(wrapped)) < 1e-9
     fall = np.nonzero(np.abs(state[:, 1]) > math.pi / 2)[0][0]
     assert abs(stamps[fall] - reference.fall_time_s) < 1e-9
@@ -187,19 +190,14 @@ def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_
     assert (bag / 'metadata.yaml').is_file()
 
 
-def _children(popen):
-    try:
-        return psutil.Process(popen.pid).children(recursive=True)
-    except psutil.NoSuchProcess:
-        return []
-
-
 def _stop_and_measure(command, signum):
     """Stop a ``ros2 run`` as a user does: Ctrl-C to its group, or SIGTERM to the node."""
     if signum == signal.SIGINT:
         sent = command.interrupt(signal.SIGINT)
     else:
-        nodes = _children(command.popen)
+        # The node itself, as ros2 launch and `kill PID` do (not its own children: the
+        # driver's exchange process is the driver's to stop).
+        nodes = psutil.Process(command.popen.pid).children(recursive=False)
         assert nodes, 'ros2 run has no child process'
         sent = time.monotonic()
         for node in nodes:
@@ -268,3 +266,96 @@ def test_every_node_stops_cleanly_under_ros2_run(domain_env, commands, tmp_path,
             time.sleep(3.0)
             code, took, lines = _stop_and_measure(replay, signum)
             assert (code, lines) == (0, []) and took < STOP_DEADLINE_S, replay.output()
+
+
+@pytest.mark.parametrize('node, args, says', [
+    ('plant_simulator', ['-p', 'rate_hz:=abc'], 'rate_hz'),
+    ('plant_simulator', ['--params-file', 'RATE_INT'], 'rate_hz'),
+    ('plant_simulator', ['--params-file', 'MALFORMED'], 'not valid YAML'),
+    ('plant_simulator', ['-p', 'command_timeout_s:=.inf'], 'command_timeout_s'),
+    ('plant_simulator', ['-p', 'duration_s:=.inf'], 'duration_s'),
+    ('plant_simulator', ['-p', 'stats_period_s:=.inf'], 'stats_period_s'),
+    ('controller', ['-p', 'dual_ann.kv:=0.0'], 'kv'),
+    ('controller', ['-p', 'controller_type:=pid'], 'pid'),
+])
+def test_a_start_up_mistake_is_one_line_and_exit_2(workspace, tmp_path, node, args, says):
+    files = {'RATE_INT': 'plant_simulator:\n  ros__parameters:\n    rate_hz: 1000\n',
+             'MALFORMED': 'plant_simulator:\n  ros__parameters:\n    rate_hz: [1000\n'}
+    for index, arg in enumerate(args):
+        if arg in files:
+            path = tmp_path / f'{arg.lower()}.yaml'
+            path.write_text(files[arg])
+            args[index] = str(path)
+    env = dict(workspace, ROS_DOMAIN_ID=str(next_domain()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    out = ros2(env, 'run', 'furuta_ros', node, '--ros-args', *args)
+    lines = [line for line in (out.stdout + out.stderr).splitlines()
+             if line.strip() and not line.startswith('[ros2run]')]
+    assert out.returncode == 2, (out.returncode, lines)
+    assert len(lines) == 1 and says in lines[0], lines
+
+
+@pytest.mark.parametrize('args, says', [
+    (['nosuch'], "unknown scenario 'nosuch'"),
+    (['MALFORMED'], 'not valid YAML'),
+    (['nominal', '--duration', 'abc'], 'invalid float value'),
+    (['nominal', '--duration', '-1'], 'duration'),
+    (['nominal', '--duration', 'inf'], 'duration'),
+    (['nominal', '--controller', 'pid'], "unknown controller 'pid'"),
+    (['nominal', '--params-file', 'missing.yaml'], 'missing.yaml'),
+])
+def test_a_furuta_ros_run_mistake_is_one_line_and_exit_2(tmp_path, args, says):
+    import subprocess
+    import sys
+    malformed = tmp_path / 'bad.yaml'
+    malformed.write_text('plant_simulator:\n  ros__parameters:\n    rate_hz: [1000\n')
+    args = [str(malformed) if arg == 'MALFORMED' else arg for arg in args]
+    cli = os.path.join(os.path.dirname(sys.executable), 'furuta-ros')
+    out = subprocess.run([cli, 'run', *args], capture_output=True, text=True, timeout=60)
+    lines = [line for line in (out.stdout + out.stderr).splitlines() if line.strip()]
+    if 'invalid float value' in says:  # argparse: its usage line, then the error
+        lines = lines[-1:]
+    assert out.returncode == 2, (out.returncode, lines)
+    assert len(lines) == 1 and says in lines[0], lines
+
+
+def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_env, commands,
+                                                                       tmp_path):
+    """hardware.launch.py fake:=true autostart:=false; configure, activate; balance; Ctrl-C."""
+    env, domain = domain_env
+    port = tmp_path / 'ttyFURUTA'
+    core = os.cpu_count() - 1
+    pinned = tmp_path / 'pinned.yaml'  # the rig of test_hardware_graph.py: one core for both
+    pinned.write_text(f'fake_device:\n  ros__parameters:\n    cpu_affinity: {core}\n'
+                      f'hardware_driver:\n  ros__parameters:\n    cpu_affinity: {core}\n')
+    launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
+                      f'port:={port}', 'controller_type:=lqr', 'autostart:=false',
+                      f'params_file:={pinned}', env=env, name='launch')
+    _wait_for_node(env, '/hardware_driver')
+    for transition, state in (('configure', 'inactive'), ('activate', 'active')):
+        out = ros2(env, 'lifecycle', 'set', '/hardware_driver', transition)
+        assert out.returncode == 0 and 'Transitioning successful' in out.stdout, (
+            out.stdout + out.stderr)
+        got = ros2(env, 'lifecycle', 'get', '/hardware_driver')
+        assert got.stdout.startswith(state), got.stdout
+    peer = Peer(domain)
+    try:
+        truth = peer.collect(JointState, '/fake_device/true_state', LATEST)
+        peer.spin_for(6.0)
+        assert len(truth) > 100
+        # The fake holds its start pose (30 deg) until the first push; LQR catches it.
+        late = [abs(math.remainder(m.position[1], 2 * math.pi)) for m in truth[len(truth) // 2:]]
+        assert max(late) < math.radians(10.0), math.degrees(max(late))
+    finally:
+        peer.close()
+    for service in ('/controller/reset', '/hardware_driver/reset'):
+        out = ros2(env, 'service', 'call', service, 'std_srvs/srv/Trigger')
+        assert out.returncode == 0 and 'response' in out.stdout, out.stdout + out.stderr
+    sent = launch.interrupt(signal.SIGINT)
+    code = launch.wait(30.0)
+    took = time.monotonic() - sent
+    log = launch.output()
+    assert code == 0, log[-3000:]
+    assert unclean_lines(log) == [], unclean_lines(log)
+    assert 'process has died' not in log and 'escalating' not in log, log[-3000:]
+    assert '[hardware_driver]: done:' in log and took < 5.0, (took, log[-2000:])

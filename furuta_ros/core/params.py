@@ -67,7 +67,7 @@ def _flatten(mapping, prefix=''):
     return flat
 
 
-def _read_yaml(path):
+def read_yaml(path):
     """Return a YAML file's document ({} if empty), or raise ParameterError in one line."""
     try:
         with open(path, encoding='utf-8') as stream:
@@ -94,7 +94,7 @@ def load_parameters(files, node_name, wildcard=True):
     params = {}
     for name in files:
         path = config_path(name)
-        document = _read_yaml(path)
+        document = read_yaml(path)
         if not isinstance(document, dict):
             raise ParameterError(f'{path}: a parameter file is a mapping of node names')
         names = ((WILDCARD,) if wildcard else ()) + (

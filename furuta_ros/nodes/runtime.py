@@ -25,7 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from ..core.contract import InvalidMessage, torque_from_command
-from ..core.params import ParameterError
+from ..core.params import ParameterError, read_yaml
 
 EXECUTORS = ('events', 'single')
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
@@ -281,6 +281,21 @@ def startup_error(error):
     return None
 
 
+def check_params_files(argv):
+    """
+    Raise ParameterError for a ``--params-file`` that is missing or not YAML.
+
+    rcl would report it too, but over two lines and with its parser's internals; read first,
+    the mistake is one line that names the file and the place.
+    """
+    for flag, path in zip(argv, argv[1:]):
+        if flag != '--params-file':
+            continue
+        if not os.path.isfile(path):
+            raise ParameterError(f'--params-file {path}: no such file')
+        read_yaml(path)
+
+
 def _fail(line):
     print(f'[ERROR] {line}', file=sys.stderr, flush=True)
     return 2
@@ -294,6 +309,10 @@ def run_node(factory, args=None):
     SIGTERM end it with code 0: the node closes (``close()``) while rclpy is still up.
     """
     install_stop_handlers()
+    try:
+        check_params_files(sys.argv if args is None else args)
+    except ParameterError as error:
+        return _fail(f'invalid parameters: {error}')
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as error:
@@ -324,4 +343,10 @@ def run_node(factory, args=None):
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        # From here on the process only exits. Python's finalization puts SIGINT and SIGTERM
+        # back to their default action, which kills: a launch's own SIGINT, which follows the
+        # terminal's Ctrl-C, then ended a node that had closed cleanly with -2. Ignored
+        # signals are left ignored.
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)
     return code
