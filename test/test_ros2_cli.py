@@ -171,8 +171,9 @@ def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_
         # A subscription made after the change sees only commands published after it (the
         # publisher is volatile); a backlog in this test process cannot mix in older ones.
         newest = peer.collect(Float64MultiArray, '/effort_controller/commands', LATEST)
-        peer.spin_for(1.5)
-        assert newest and max(abs(m.data[0]) for m in newest) <= 0.01
+        assert peer.wait_matched('/effort_controller/commands', 1, 30.0)
+        assert peer.wait_until(lambda: len(newest) >= 50, 30.0), len(newest)
+        assert max(abs(m.data[0]) for m in newest) <= 0.01
     finally:
         peer.close()
     for service in ('/controller/reset', '/plant_simulator/reset'):
