@@ -9,25 +9,16 @@ The nodes and their parameters come from furuta_ros.tools.compose.sim_graph, the
 ``furuta-ros run`` uses; its docstring gives the parameter precedence (launch arguments beat
 params_file, which beats the scenario, which beats the package's files). The launch ends by
 itself, with the plant, once the plant has run the scenario's duration; ``duration:=0`` runs
-until Ctrl-C.
-
-Arguments: controller_type (dual_ann, sign, shl, moreno, sicard, lqr), mode (realtime,
-lockstep), scenario (a config/scenario_<name>.yaml name or a path), duration (s of plant time;
-empty: the scenario's), reading (pendulum_length, point_mass, uniform_rods, qube_servo2: its
-plant, motor and gains), motor (a config/motor_<name>.yaml for the simulator; empty: the
-reading's own), friction (true: config/friction_adams.yaml), params_file (one more parameter
-file for every node), record (true: the recorder writes an MCAP bag) and bag (its path).
+until Ctrl-C. The arguments are listed below (``ros2 launch furuta_ros sim.launch.py -s``).
 """
-
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
 
 ARGUMENTS = (
     ('controller_type', 'dual_ann', 'dual_ann, sign, shl, moreno, sicard or lqr'),
     ('mode', 'realtime', 'realtime or lockstep'),
     ('scenario', 'nominal', 'config/scenario_<name>.yaml, or a parameter file path'),
     ('duration', '', "plant time to run, s (empty: the scenario's; 0: until Ctrl-C)"),
-    ('reading', 'pendulum_length', 'pendulum_length, point_mass, uniform_rods or qube_servo2'),
+    ('reading', 'pendulum_length', 'pendulum_length, point_mass, uniform_rods or qube_servo2 '
+                                   '(its plant, 10 V motor and gains)'),
     ('motor', '', "config/motor_<motor>.yaml for the simulator (empty: the reading's own)"),
     ('friction', 'false', 'true: add config/friction_adams.yaml'),
     ('params_file', '', 'one more parameter file for every node (above the scenario)'),
@@ -36,20 +27,18 @@ ARGUMENTS = (
 )
 
 
-def _graph(context):
+def _graph(arg):
     from furuta_ros.tools.compose import sim_graph
-    from furuta_ros.tools.launch_graph import flag, launch_actions, seconds
-    arg = context.launch_configurations
-    return launch_actions(sim_graph(
+    from furuta_ros.tools.launch_graph import files, flag, seconds
+    return sim_graph(
         scenario=arg['scenario'], controller=arg['controller_type'], mode=arg['mode'],
         duration_s=seconds(arg['duration'], 'duration'), reading=arg['reading'],
         motor=arg['motor'] or None, friction=flag(arg['friction'], 'friction'),
-        params_files=(arg['params_file'],) if arg['params_file'] else (),
-        record=arg['bag'] if flag(arg['record'], 'record') else None))
+        params_files=files(arg['params_file']),
+        record=arg['bag'] if flag(arg['record'], 'record') else None)
 
 
 def generate_launch_description():
     """Return the launch description of the simulated graph."""
-    return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default, description=description)
-         for name, default, description in ARGUMENTS] + [OpaqueFunction(function=_graph)])
+    from furuta_ros.tools.launch_graph import describe
+    return describe(ARGUMENTS, _graph)

@@ -20,6 +20,19 @@ UNCLEAN = ('Traceback', '[FATAL]', 'Failed to publish log message', 'context is 
            'publish after', 'ExternalShutdownException', '[WARN] stop:')
 
 
+def require(why_not):
+    """
+    Skip with ``why_not`` on a developer's machine; fail under CI (``CI=true``).
+
+    CI always has ``../shared`` (the ros2tools bundle, rosdep-check): there a missing tool is a
+    broken set-up, never a reason for a test not to run.
+    """
+    import pytest
+    if os.environ.get('CI', '').lower() in ('1', 'true', 'yes'):
+        pytest.fail(f'CI cannot run this test: {why_not}')
+    pytest.skip(why_not)
+
+
 def _sourced(script, base):
     out = subprocess.run(['bash', '-c', f'. "{script}" >/dev/null && env -0'], env=base,
                          capture_output=True, timeout=60, check=True)
@@ -53,7 +66,8 @@ def colcon_build(env, work):
                          text=True, timeout=600)
     if out.returncode != 0:
         raise AssertionError(out.stdout + out.stderr)
-    return _sourced(os.path.join(work, 'install', 'setup.sh'), env)
+    # What the README tells the user to source (colcon-bash writes it).
+    return _sourced(os.path.join(work, 'install', 'setup.bash'), env)
 
 
 class Command:

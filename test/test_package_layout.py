@@ -7,6 +7,8 @@ import sys
 
 import pytest
 
+from .ros2_tools import require
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXECUTABLES = ('plant_simulator', 'controller', 'disturbance_injector', 'recorder', 'replayer',
                'hardware_driver', 'fake_device', 'arm_reference', 'furuta-ros')
@@ -80,7 +82,7 @@ def test_rosdep_resolves_every_key_of_package_xml():
     """Real rosdep, offline, against a copy of ros/rosdistro (../shared/tools/rosdep-check)."""
     check = os.path.join(ROOT, '..', 'shared', 'tools', 'rosdep-check', 'run')
     if not os.path.isfile(check):
-        pytest.skip('../shared/tools/rosdep-check is not beside the project')
+        require('../shared/tools/rosdep-check is not beside the project')
     env = dict(os.environ, PATH=os.path.dirname(sys.executable) + os.pathsep
                + os.environ.get('PATH', ''))
     out = subprocess.run(['bash', check, ROOT], env=env, capture_output=True, text=True,

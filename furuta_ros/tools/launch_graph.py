@@ -8,12 +8,35 @@ launch_ros 0.26.0 (Jazzy's first releases): ``OpaqueFunction``, ``OnProcessExit`
 
 import tempfile
 
-from launch.actions import EmitEvent, RegisterEventHandler
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction
+from launch.actions import RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch_ros.actions import Node
 
 from .compose import plant_of
+
+
+def describe(arguments, compose):
+    """
+    Return the LaunchDescription of a launch file: its arguments, then the composed graph.
+
+    :param arguments: ``(name, default, description)`` of each launch argument.
+    :param compose: ``compose(arguments) -> [NodeSpec]``, called with the arguments' values
+        once launch has resolved them.
+    """
+    declared = [DeclareLaunchArgument(name, default_value=default, description=description)
+                for name, default, description in arguments]
+
+    def graph(context):
+        return launch_actions(compose(context.launch_configurations))
+    return LaunchDescription(declared + [OpaqueFunction(function=graph)])
+
+
+def files(text):
+    """Return a launch argument that names one parameter file as a tuple (empty if unset)."""
+    return (text,) if text else ()
 
 
 def flag(text, name):
