@@ -1,6 +1,6 @@
 # Controller node parameters. Defaults are the paper's values (section 4.1, 4.2); the ones the
-# paper does not give are marked and chosen in the README ("Errata and gaps").
-# test/test_config.py checks this file against furuta_ros/core/controllers PARAMETER_SPECS.
+# paper does not give are marked and chosen in docs/errata.md.
+# test/test_params.py reads this file; furuta_ros/core/controllers PARAMETER_SPECS validates it.
 controller:
   ros__parameters:
     controller_type: dual_ann   # dual_ann | sign | shl | moreno | sicard | lqr
@@ -27,7 +27,7 @@ controller:
       arm_lambda: 0.0           # not in the paper: > 0 regulates the arm (0 < it < lambda)
       arm_setpoint: 0.0         # the arm's set-point, rad, with arm_lambda > 0
       arm_rate_weight: 1.0      # not in the paper: rho, weight of de0 in r (< c/d for stability)
-      torque_scale: 1.0         # not in the paper: multiplies the law's torque (README, QUBE-Servo 2)
+      torque_scale: 1.0         # not in the paper: multiplies the law's torque (docs/model.md, QUBE-Servo 2)
       init: zero                # zero (as printed) | random
       init_seed: 0
       init_scale: 0.1
@@ -59,7 +59,7 @@ controller:
     lqr:                        # reference: LQR on the upright linearisation (Bryson's rule)
       q_diag: [4.0, 400.0, 1.0, 0.25]
       r_weight: 0.25
-    swingup:                    # mode swingup: energy swing-up (README, "Swing-up from hanging")
+    swingup:                    # mode swingup: energy swing-up (docs/model.md, "Swing-up from hanging")
       k_energy: 50.0            # not in the paper (nor is the swing-up): Astrom-Furuta's k
       max_arm_acceleration: 50.0
       energy_margin: 0.05       # energy target 5 % of the swing above upright

@@ -3,7 +3,7 @@
 #   ros2 run furuta_ros controller --ros-args --params-file <share>/config/plant_qube_servo2.yaml \
 #     --params-file <share>/config/controller.yaml \
 #     --params-file <share>/config/controller_qube_servo2.yaml
-# Every number is derived in furuta_ros/analysis/qube.py (README, "QUBE-Servo 2");
+# Every number is derived in furuta_ros/analysis/qube.py (docs/model.md, "QUBE-Servo 2");
 # test/test_qube_servo2.py recomputes them and balances both readings of the arm inertia.
 controller:
   ros__parameters:
@@ -15,6 +15,6 @@ controller:
       # own s* (0.00505) is too small for the heavier arm.
       torque_scale: 0.011
     moreno:
-      arm_rate_weight: 0.2995 # the same surface; no derived torque_scale balances it (README)
+      arm_rate_weight: 0.2995 # the same surface; no derived torque_scale balances it (docs/model.md)
     lqr:
       r_weight: 400.0         # Bryson's rule with the QUBE's 0.05 N m (the paper's: 2 N m)

@@ -14,4 +14,4 @@ fake_device:
     seed: 0
     truth_period_s: 0.01       # ~/true_state rate (ground truth for tests and plots)
     max_step_s: 0.005          # longer gaps in the emulator's own loop are host pauses: not simulated
-    cpu_affinity: -1           # pin to this core (the driver's exchange loop on it too: README); -1 = any
+    cpu_affinity: -1           # pin to this core (the driver's exchange loop on it too: docs/hardware.md); -1 = any

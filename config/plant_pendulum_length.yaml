@@ -5,7 +5,7 @@
 # I0 = m0*L0^2/3. Table 1 lists l0 = 55 cm, which the nomenclature calls the arm's total length,
 # beside l1 = 25 cm: read alike, l1 is the pendulum's total length. It is the only reading under
 # which all three controllers of Table 2 balance from 30 deg with their published gains, as the
-# paper reports they do (README, "Readings of Table 1").
+# paper reports they do (docs/model.md, "Readings of Table 1").
 /**:
   ros__parameters:
     plant:

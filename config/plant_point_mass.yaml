@@ -6,7 +6,7 @@
 # of this body (for J1 > 0 it omits the J1*sin(q1)^2 term a real rod adds to M11). The arm is a
 # uniform rod of mass m0 and length L0 turning about its end: I0 = m0*L0^2/3.
 # The baselines' linear parts are stabilising here, but Moreno and Sicard do not catch the
-# pendulum from 30 deg (README, "Readings of Table 1").
+# pendulum from 30 deg (docs/model.md, "Readings of Table 1").
 /**:
   ros__parameters:
     plant:

@@ -4,7 +4,7 @@
 #   rotary arm: Mr = 0.095 kg, Lr = 0.085 m (motor axis to pendulum pivot),
 #               Jr = Mr Lr^2 / 12 = 5.7198e-5 kg m^2, which the courseware calls the inertia
 #               "about pivot" and uses as such in its model; a uniform rod turning about its end
-#               would have Mr Lr^2 / 3 = 2.2879e-4 (the README reports both).
+#               would have Mr Lr^2 / 3 = 2.2879e-4 (docs/model.md reports both).
 #   pendulum:   Mp = 0.024 kg, Lp = 0.129 m (total), centre of gravity at Lp / 2 = 0.0645 m,
 #               Jp = Mp Lp^2 / 12 = 3.3282e-5 kg m^2 about its centre.
 #   damping:    Dr = 0.0015, Dp = 0.0005 N m s/rad (viscous, the courseware's "equivalent

@@ -2,7 +2,7 @@
 #
 # l1 = 0.25 m is the distance to the centre of gravity of a uniform rod pendulum of length
 # 2*l1 = 0.5 m, so J1 = m1*(2*l1)^2/12 about its centre; the arm is a uniform rod about its end,
-# I0 = m0*L0^2/3. Under this reading Moreno's published gains are not stabilising (README).
+# I0 = m0*L0^2/3. Under this reading Moreno's published gains are not stabilising (docs/model.md).
 /**:
   ros__parameters:
     plant:

@@ -1,5 +1,5 @@
 # Scenario "disturbed" (the paper's Table 3): as nominal, plus 0.5 N m on the pendulum joint for
-# 0.1 s from t = 5 s (the paper does not give the start; README, "Errata and gaps").
+# 0.1 s from t = 5 s (the paper does not give the start; docs/errata.md).
 plant_simulator:
   ros__parameters:
     initial_positions_rad: [0.0, 0.5235987755982988]

@@ -8,7 +8,7 @@ plant_simulator:
 controller:
   ros__parameters:
     dual_ann:
-      arm_lambda: 3.0           # 0 < lambda0 < lambda: stable zero dynamics (README)
+      arm_lambda: 3.0           # 0 < lambda0 < lambda: stable zero dynamics (docs/model.md)
 arm_reference:
   ros__parameters:
     kind: sine

@@ -112,7 +112,7 @@ def lease(domain_id):
 
 # A loop that sleeps 1 ms and prints every gap of more than 5 ms between two wake-ups, in wall
 # time. On this project's CI machine (a virtual machine) such gaps come from the host stopping
-# every process at once for 30-100 ms a few times a second (README, hardware).
+# every process at once for 30-100 ms a few times a second (docs/hardware.md).
 _PROBE = """
 import time
 last = time.time()

@@ -32,7 +32,8 @@ def test_each_controller_balances_the_default_plant_from_30_deg(controller_type,
     assert abs(result.q1[-1]) < math.radians(0.5)
 
 
-# What the baselines do under the other readings, with the published gains (README: Readings).
+# What the baselines do under the other readings, with the published gains (docs/model.md,
+# Readings).
 BASELINE_FACTS = {
     ('point_mass', 'moreno'): True, ('point_mass', 'sicard'): True,
     ('uniform_rods', 'moreno'): True, ('uniform_rods', 'sicard'): True,

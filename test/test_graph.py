@@ -310,8 +310,8 @@ def test_plant_reset_service_returns_to_the_initial_state(graph, peer):
         return any(abs(s.position[1] - math.radians(30.0)) < math.radians(0.5)
                    for s in states[count:])
     # Waited for, not a fixed 50 ms: states published before the reset may still be arriving
-    # (this peer reads 1 kHz in Python), and this VM stops every process for up to ~0.1 s (a
-    # fresh-clone CI run saw none of the new states within 50 ms).
+    # (this peer reads 1 kHz in Python), and a virtual machine can stop every process for up
+    # to ~0.1 s, longer than any fixed wait of a few periods.
     assert peer.wait_until(back_at_30_deg, 5.0)
 
 

@@ -387,7 +387,7 @@ def test_the_loop_delay_and_stalls_each_controller_tolerates():
 
     Measured on the whole chain (quantised, filtered encoders, the motor), with the host
     standing still for 20 ms every 0.5 s while the motor keeps its duty (what this VM does to
-    every process, README, hardware): the dual ANN balances with 1 period of extra delay and
+    every process, docs/hardware.md): the dual ANN balances with 1 period of extra delay and
     trips a fault (the arm winds up past 2 turns) with 4 (with 2 or 3 it oscillates by a few
     degrees); LQR balances with 4 periods of extra
     delay and 50 ms stalls. Through DDS on this machine the loop's delay is 1.1-1.3 ms at the

@@ -53,7 +53,7 @@ class Rig:
         # The emulator and the driver's exchange loop share one core. This VM's hypervisor
         # stops its vCPUs together, but also one at a time for up to 100 ms; the emulator leaves
         # out only its own stops, so on another core it ran on with the last duty while the
-        # loop that drives it stood still (a stop no bare-metal host makes; README, hardware).
+        # loop that drives it stood still (a stop no bare-metal host makes; docs/hardware.md).
         core = os.cpu_count() - 1
         self.fake = self.graph.start('fake_device', ('fake_device.yaml',), port=self.port,
                                      **{'cpu_affinity': core, **(fake_params or {})})
@@ -240,12 +240,12 @@ def test_the_controller_balances_the_fake_robot_end_to_end(rig_factory, controll
     level, message, values = rig.wait_for_status(lambda s: 'loop_delay_p50_s' in s[2])
     errors = [(seconds(m) - pushed, math.degrees(abs(math.remainder(m.position[1], 2 * math.pi))))
               for m in rig.truth if seconds(m) >= pushed]
-    scheduling = values['scheduling']  # SCHED_FIFO where permitted (README, hardware)
+    scheduling = values['scheduling']  # SCHED_FIFO where permitted (docs/hardware.md)
     # The catch from 30 deg swings through upright and overshoots; 2 s later it is over.
     assert min(error for t, error in errors if t < 2.0) < 2.0, (scheduling, errors[:200:10])
     held = [error for t, error in errors if t > 2.0]
-    # Never near a fall after the catch: the VM's stops kick it by a few degrees (README,
-    # hardware).
+    # Never near a fall after the catch: the VM's stops kick it by a few degrees
+    # (docs/hardware.md).
     assert max(held) < 45.0, (scheduling, errors[::50])
     # Held upright: the median over the 8 s after the catch, not over its last second (a kick
     # late in the run decides a last-second median, not this one).

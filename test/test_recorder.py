@@ -207,9 +207,9 @@ def test_timed_replay_keeps_the_recorded_timing_with_remapping(recorded, tmp_pat
             peer.close()
     # From 4 s of log time on: exactly the bag's states from there, in the bag's order. Log time
     # is the sim time of the newest /clock the recorder had received, so it is usually the
-    # stamp, but a /clock the middleware repaired late dates a burst of states early (a CI run
-    # had 316 states stamped from 3.685 s logged at 4.131 s): select by log time, as the
-    # replayer does, and compare the stamps one by one.
+    # stamp, but a /clock the middleware repaired late dates a burst of states early (by up
+    # to ~0.45 s, hundreds of states): select by log time, as the replayer does, and compare
+    # the stamps one by one.
     with BagReader(str(bag)) as reader:
         logged = [(m.log_time_ns, deserialize_message(m.data, JointState).header.stamp)
                   for m in reader.messages(['/joint_states'])]
@@ -217,6 +217,6 @@ def test_timed_replay_keeps_the_recorded_timing_with_remapping(recorded, tmp_pat
     expected = [(s.sec, s.nanosec) for log, s in logged if log >= start]
     assert [(s.header.stamp.sec, s.header.stamp.nanosec) for s in states] == expected
     # The bag's last 2 s or so, to its end: from 4 s after the first log time, which a late
-    # first /clock can put at 0.21 s (a CI run: 1791 states from 4.21 s to 6 s).
+    # first /clock can put at ~0.2 s.
     end = logged[-1][0]
     assert len(expected) > 0.9 * (end - start) * 1e-6 > 1500

@@ -197,7 +197,8 @@ def _evidence(rows, kept, readings):
     fall_text = '; '.join(f'{r}: {", ".join(v) if v else "none"}' for r, v in falls.items())
     paragraphs.append(
         '**Which reading of Table 1.** The paper gives no I0 or J1 and does not say what l1 '
-        'is (README, "Readings of Table 1"). The controllers that fall from 30 deg with their '
+        'is (docs/model.md, "Readings of Table 1"). The controllers that fall from 30 deg with '
+        'their '
         f'published gains, by reading: {fall_text}. The largest real part of the closed-loop '
         "eigenvalues of the upright linearisation under each controller's linear part (its "
         'networks at their zero initial weights):\n\n' + _eigen_table(readings) + '\n\n'

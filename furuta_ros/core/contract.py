@@ -1,10 +1,11 @@
 """
 The topic contract's content rules, as pure functions (no rclpy): what a message must hold.
 
-DESIGN.md, "Topic contract": ``/joint_states`` names ``[arm_joint, pendulum_joint]`` (any order,
-others ignored), with position and velocity for every name, all finite; the command is
-``data = [u]``, one finite torque in N*m. Violations raise InvalidMessage with a reason a person
-can act on; the nodes log it (throttled) and drop the message, so it never reaches a controller.
+docs/architecture.md, "Topic contract": ``/joint_states`` names ``[arm_joint,
+pendulum_joint]`` (any order, others ignored), with position and velocity for every name, all
+finite; the command is ``data = [u]``, one finite torque in N*m. Violations raise
+InvalidMessage with a reason a person can act on; the nodes log it (throttled) and drop the
+message, so it never reaches a controller.
 """
 
 import math

@@ -1,7 +1,7 @@
 """
 Furuta pendulum dynamics, eq. (1) of the paper, and a fixed-step RK4 integrator.
 
-Conventions (the one place they are written down; DESIGN.md "Conventions"):
+Conventions (the one place they are written down; docs/architecture.md, "Conventions"):
 
 - state ``x = (q0, q1, dq0, dq1)``: arm angle q0 (``arm_joint``), pendulum angle q1
   (``pendulum_joint``) with q1 = 0 upright, and their rates; rad and rad/s.
@@ -74,7 +74,7 @@ class PlantParams:
     """
     Physical parameters of eq. (1), SI units.
 
-    :param reading: which reading of Table 1 this is (README, "Readings of Table 1").
+    :param reading: which reading of Table 1 this is (docs/model.md, "Readings of Table 1").
     :param arm_mass_kg: m0 (enters only through I0).
     :param arm_length_m: L0, the arm's length from the motor axis to the pendulum pivot.
     :param arm_inertia_kgm2: I0, the arm's inertia about the motor axis.

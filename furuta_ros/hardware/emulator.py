@@ -42,7 +42,7 @@ class DeviceClock:
 
     The firmware runs on its own microcontroller, which never pauses; the emulator is a process
     its host can stop (this project's CI machine, a virtual machine, stops all its processes for
-    30-100 ms a few times a second, README, hardware). A real device would have gone on driving
+    30-100 ms a few times a second, docs/hardware.md). A real device would have gone on driving
     its motor through such a pause while nothing on the host ran; simulating that would test the
     host's scheduler, not the driver. So the clock advances by at most ``max_step_s`` between two
     readings (the fake_device's loop reads it at least every 2 ms while it runs), and the excess is

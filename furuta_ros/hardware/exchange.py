@@ -130,7 +130,7 @@ class ExchangeLoop:
         number of the newest state it had published. Where the link's round trip and the path
         through the node, DDS and the controller take about one period together, the answer
         misses the next deadline more often than not, and the loop's delay doubles; waiting up
-        to ``command_grace_s`` for it applies it one period earlier (README, hardware).
+        to ``command_grace_s`` for it applies it one period earlier (docs/hardware.md).
         """
         return (self.active and self.settings.command_grace_s > 0.0 and self.published > 0
                 and (self._command_basis or 0) < self.published)
@@ -186,8 +186,8 @@ class ExchangeLoop:
 
         The host keeps in step by resending after a timeout (the protocol's answers carry no
         start sequence), and RESET is idempotent, so a lost answer costs one more RESET, not the
-        configure: one 5 ms answer timeout, as when this VM stops every process for up to
-        0.1 s, failed a configure in a fresh-clone CI run.
+        configure: a host that stands still for longer than one 5 ms answer timeout (a
+        virtual machine does, for up to 0.1 s) must not fail it.
         """
         deadline = time.monotonic() + self.settings.link_timeout_s
         while self.client.exchange(protocol.pack_reset()) is None:

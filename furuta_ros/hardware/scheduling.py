@@ -22,7 +22,7 @@ def set_realtime_priority(priority):
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (AttributeError, OSError) as error:
         return False, (f'realtime priority {priority} refused ({error}): normal scheduling '
-                       '(README, hardware: permissions)')
+                       '(docs/hardware.md: permissions)')
     return True, f'SCHED_FIFO, priority {priority}'
 
 

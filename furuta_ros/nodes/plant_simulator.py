@@ -279,8 +279,8 @@ class PlantSimulator(Node):
             else:
                 self._run_realtime(spin_once)
             wall = time.monotonic() - self._loop_started
-            # The recorder must get the last states and the last clocks too (a fresh-clone CI
-            # run lost a recorder the last 427 clocks when only the states were waited for).
+            # The recorder must get the last states and the last clocks too: a RELIABLE writer
+            # that exits takes with it whatever its readers have not acknowledged.
             wait_for_acks(self, [self.state_pub] + (
                 [self.clock_pub] if self.clock_pub is not None else []))
             self.get_logger().info('done: ' + ', '.join(

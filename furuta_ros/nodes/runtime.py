@@ -3,7 +3,7 @@ Node plumbing shared by every node: parameters from specs, the executor, the Jaz
 
 The EventsExecutor of rclpy 7.1.6 (rclpy.experimental) serves a 1 kHz stream far better than
 the default executor, but its ``spin()`` busy-loops and ignores signals; bounded
-``spin_once(timeout_sec=...)`` loops work, so every node spins that way (README, Benchmarks).
+``spin_once(timeout_sec=...)`` loops work, so every node spins that way (docs/benchmarks.md).
 """
 
 import math
@@ -343,10 +343,10 @@ def run_node(factory, args=None):
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        # From here on the process only exits. Python's finalization puts SIGINT and SIGTERM
+        # From here on the process only exits. Python's finalization puts handled signals
         # back to their default action, which kills: a launch's own SIGINT, which follows the
-        # terminal's Ctrl-C, then ended a node that had closed cleanly with -2. Ignored
-        # signals are left ignored.
+        # terminal's Ctrl-C, would end a node that has closed cleanly with -2. Finalization
+        # leaves ignored signals ignored.
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, signal.SIG_IGN)
     return code

@@ -50,7 +50,7 @@ def _positive(name, default, description, **kwargs):
 
 _TORQUE_SCALE = _f('torque_scale', 1.0,
                    'multiplies every torque the law computes (not in the paper; 1 = as '
-                   'designed; README, QUBE-Servo 2)', 1e-12, runtime=False)
+                   'designed; docs/model.md, QUBE-Servo 2)', 1e-12, runtime=False)
 
 _INIT = (
     Spec('init', 'init', 'choice', 0, 0, 'zero', 'initial weights: zero (as printed) or random',

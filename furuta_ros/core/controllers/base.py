@@ -26,8 +26,8 @@ class Controller:
     :param torque_scale: every torque the control law computes is multiplied by this before the
         saturation (1: the law as designed). A law tuned for one plant, run on a plant that needs
         torques ``torque_scale`` times as large (or small) for the same motion, then acts exactly
-        as it did there: its weights, signals and gains keep their own units (README, "QUBE-Servo
-        2").
+        as it did there: its weights, signals and gains keep their own units
+        (docs/model.md, "QUBE-Servo 2").
     """
 
     name = 'controller'

@@ -3,7 +3,8 @@ The comparison controllers of section 4.1, reconstructed where the paper only sk
 
 Both baselines come from papers that number the joints 1 = arm, 2 = pendulum; (42) and (44) keep
 those indices (the paper's own errors are e0, e1). Read so, their published gains give a
-stabilising linear part on the default reading; read with 1 = pendulum they never do (README).
+stabilising linear part on the default reading; read with 1 = pendulum they never do
+(docs/model.md).
 Errors are e = q_d - q with zero set-points: ``e_a = -q0``, ``e_p = -q1``.
 
 Neither paper's adaptation law is printed here. The reconstruction, for both: a two-layer

@@ -15,7 +15,7 @@ Control law (34): ``u = s (W^T sigma(V^T x) + Kv r + B Z(alpha^T x_e))``. The pa
 s = +1. With the correct g1 (ERRATA 1, 3) the input gain of (12) is G = g0 + g1 < 0 near
 upright, so s = +1 is positive feedback; s = -1 (``sign_convention: corrected``) is the reading
 under which (14)-(40) hold with the positive gain -G, the adaptation laws (25), (32) unchanged
-(derivation in the README, test in ``test/test_controllers.py``). ``printed`` keeps s = +1.
+(derivation in docs/errata.md, test in ``test/test_controllers.py``). ``printed`` keeps s = +1.
 
 Two additions, not in the paper, off by default: ``arm_lambda`` = lambda0 > 0 adds the arm
 error, so that the arm returns to ``arm_setpoint`` while the pendulum balances, and
@@ -23,7 +23,7 @@ error, so that the arm returns to ``arm_setpoint`` while the pendulum balances, 
 The zero dynamics on r = 0 are stable iff rho d < c and 0 < lambda0 < rho lambda (c = m1 l1 L0,
 d = J1 + m1 l1^2; the polynomial is plant.surface_zero_dynamics). The paper's form (rho = 1,
 lambda0 = 0) leaves a zero root, so the arm drifts, and needs c > d, which the QUBE-Servo 2
-lacks (c / d = 0.988): there rho < 1 is what makes the law work at all (README, "Arm
+lacks (c / d = 0.988): there rho < 1 is what makes the law work at all (docs/model.md, "Arm
 regulation" and "QUBE-Servo 2"; test/test_arm_regulation.py, test/test_qube_servo2.py).
 
 Variants: ``corrective='tanh'`` is the paper's controller; ``'sign'`` replaces U_cor by

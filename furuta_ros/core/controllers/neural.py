@@ -36,7 +36,7 @@ def initial_weights(n_inputs, n_hidden, init='zero', seed=0, scale=0.1):
     Return (V, W) initial weights.
 
     :param init: ``'zero'`` (as printed: every hidden neuron then receives the same update
-        forever, see README) or ``'random'``: uniform in [-scale, scale] from ``seed``.
+        forever, see docs/errata.md) or ``'random'``: uniform in [-scale, scale] from ``seed``.
     """
     if init == 'zero':
         return np.zeros((n_inputs, n_hidden)), np.zeros(n_hidden)
