@@ -81,31 +81,43 @@ def read_yaml(path):
         raise ParameterError(f'{path}: not a text file') from None
 
 
-def load_parameters(files, node_name, wildcard=True):
+def split_parameters(path, node_name):
+    """
+    Return (the ``/**`` parameters, the node's own) of one parameter file, read once.
+
+    :param path: a parameter file path or a name in ``config/``.
+    :param node_name: the node's name; its section is keyed ``name`` or ``/name``.
+    """
+    path = config_path(path)
+    document = read_yaml(path)
+    if not isinstance(document, dict):
+        raise ParameterError(f'{path}: a parameter file is a mapping of node names')
+    return (_section(document, path, WILDCARD),
+            {**_section(document, path, node_name), **_section(document, path, '/' + node_name)})
+
+
+def _section(document, path, node):
+    section = document.get(node)
+    if section is None:
+        return {}
+    if not isinstance(section, dict) or 'ros__parameters' not in section:
+        raise ParameterError(f'{path}: {node!r} has no ros__parameters mapping')
+    return _flatten(section['ros__parameters'] or {})
+
+
+def load_parameters(files, node_name):
     """
     Read the parameters a node named ``node_name`` would receive from ``files``.
 
     :param files: parameter file paths or names in ``config/``, applied in order.
-    :param node_name: the node's name (``plant_simulator``); ``/**`` entries apply to all;
-        None reads the ``/**`` entries alone.
-    :param wildcard: False reads the node's own entries alone.
+    :param node_name: the node's name (``plant_simulator``); ``/**`` entries apply to all.
     :return: dict of dotted parameter name -> value.
     """
     params = {}
     for name in files:
-        path = config_path(name)
-        document = read_yaml(path)
-        if not isinstance(document, dict):
-            raise ParameterError(f'{path}: a parameter file is a mapping of node names')
-        names = ((WILDCARD,) if wildcard else ()) + (
-            (node_name, '/' + node_name) if node_name else ())
-        for node in names:
-            section = document.get(node)
-            if section is None:
-                continue
-            if not isinstance(section, dict) or 'ros__parameters' not in section:
-                raise ParameterError(f'{path}: {node!r} has no ros__parameters mapping')
-            params.update(_flatten(section['ros__parameters'] or {}))
+        shared, own = split_parameters(name, node_name)
+        params.update(shared)
+        params.update(own)
     return params
 
 

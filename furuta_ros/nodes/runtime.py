@@ -39,7 +39,6 @@ _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEG
 # is invalid", "Failed to publish log message to rosout", a FATAL in a callback).
 STOP = threading.Event()
 STOPPING_ACK_S = 0.3  # how long a stopping node waits for its readers' acknowledgements
-FORCE_AFTER_S = 2.0  # a signal this long after the first interrupts a node that hangs
 
 
 def running(node):
@@ -47,21 +46,15 @@ def running(node):
     return not STOP.is_set() and rclpy.ok(context=node.context)
 
 
-def _on_stop_signal(signum, _frame):
-    first = getattr(_on_stop_signal, 'first', None)
-    if first is None:
-        _on_stop_signal.first = time.monotonic()
-    elif time.monotonic() - first > FORCE_AFTER_S:
-        # A terminal's Ctrl-C reaches a launch's nodes twice (the terminal, then launch):
-        # only a signal well after the first one forces the way out.
-        raise KeyboardInterrupt
+def _on_stop_signal(_signum, _frame):
+    # Every signal only asks: a terminal's Ctrl-C reaches a launch's nodes twice (from the
+    # terminal, then from launch). A node that does not stop is _StopWatch's to end.
     STOP.set()
 
 
 def install_stop_handlers():
     """Make SIGINT and SIGTERM ask for a clean stop (``STOP``) instead of killing rclpy."""
     STOP.clear()
-    _on_stop_signal.first = None
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, _on_stop_signal)
     _StopWatch.start()

@@ -30,13 +30,15 @@ import os
 import yaml
 
 from ..core.controllers import CONTROLLER_TYPES
-from ..core.params import config_path, load_parameters, ParameterError
+from ..core.params import config_dir, config_path, load_parameters, ParameterError
+from ..core.params import split_parameters
 from ..core.plant import plant_reading_file, READINGS
 
 PACKAGE = 'furuta_ros'
 # The model parameters a ``/**`` file gives, and the nodes that declare them.
 MODEL_PREFIXES = ('plant.', 'friction.', 'motor.')
-MODEL_PARAMETERS = {'plant_simulator': MODEL_PREFIXES, 'fake_device': MODEL_PREFIXES,
+# test_compose.py checks this table against what each node declares.
+MODEL_PARAMETERS = {'plant_simulator': MODEL_PREFIXES, 'fake_device': ('plant.', 'motor.'),
                     'controller': ('plant.', 'friction.'), 'hardware_driver': ('motor.',)}
 MODES = ('realtime', 'lockstep')
 PLANTS = ('plant_simulator', 'hardware_driver')
@@ -71,8 +73,7 @@ class NodeSpec:
         """
         values = {}
         for path in self.params_files:
-            shared = load_parameters([path], None)
-            own = load_parameters([path], self.name, wildcard=False)
+            shared, own = split_parameters(path, self.name)
             values.update({name: value for name, value in shared.items()
                            if self._takes(name)})
             values.update(own)
@@ -125,7 +126,6 @@ def scenario_file(name):
 
 
 def _config_names(prefix):
-    from ..core.params import config_dir
     return [n for n in os.listdir(config_dir()) if n.startswith(prefix) and n.endswith('.yaml')]
 
 

@@ -1,0 +1,108 @@
+"""The one composition of the graph (tools/compose.py): precedence, filters, mistakes."""
+
+import importlib
+
+from furuta_ros.core.params import ParameterError
+from furuta_ros.tools.compose import hardware_graph, MODEL_PARAMETERS, MODEL_PREFIXES
+from furuta_ros.tools.compose import NodeSpec, plant_of, sim_graph
+import pytest
+import rclpy
+import yaml
+
+
+def _by_name(nodes):
+    return {spec.name: spec for spec in nodes}
+
+
+def test_explicit_arguments_beat_the_user_file_which_beats_the_scenario(tmp_path):
+    user = tmp_path / 'user.yaml'
+    user.write_text(yaml.safe_dump({
+        '/**': {'ros__parameters': {'plant': {'gravity_mps2': 9.8}}},
+        'plant_simulator': {'ros__parameters': {'rate_hz': 500.0, 'mode': 'lockstep'}},
+        'disturbance_injector': {'ros__parameters': {'start_s': 2.0}}}))
+    nodes = _by_name(sim_graph('disturbed', 'moreno', 'realtime', duration_s=3.0,
+                               params_files=(str(user),)))
+    plant = nodes['plant_simulator'].parameters()
+    assert plant['mode'] == 'realtime'  # the argument, not the user's file
+    assert plant['rate_hz'] == 500.0  # the user's file, not the scenario's 1000
+    assert plant['duration_s'] == 3.0  # the argument, not the scenario's 10
+    assert plant['plant.gravity_mps2'] == 9.8  # the user's /**, not the reading's 9.81
+    assert plant['initial_positions_rad'][1] == pytest.approx(0.5235987755982988)  # scenario
+    assert nodes['disturbance_injector'].parameters()['start_s'] == 2.0
+    assert nodes['controller'].parameters()['controller_type'] == 'moreno'
+
+
+def test_a_wildcard_model_parameter_reaches_only_the_nodes_that_declare_it(tmp_path):
+    user = tmp_path / 'user.yaml'
+    user.write_text('/**:\n  ros__parameters:\n    plant:\n      gravity_mps2: 9.8\n')
+    nodes = _by_name(sim_graph('nominal', params_files=(str(user),), record=str(tmp_path / 'b')))
+    assert nodes['controller'].parameters()['plant.gravity_mps2'] == 9.8
+    for name in ('disturbance_injector', 'recorder'):
+        assert not any(key.startswith('plant.') for key in nodes[name].parameters()), name
+
+
+def test_each_node_gets_one_file_keyed_by_its_name(tmp_path):
+    spec = plant_of(sim_graph('disturbed', mode='lockstep'))
+    with open(spec.write_parameters(str(tmp_path)), encoding='utf-8') as handle:
+        document = yaml.safe_load(handle)
+    assert list(document) == ['plant_simulator']
+    params = document['plant_simulator']['ros__parameters']
+    assert params['mode'] == 'lockstep' and params['plant']['reading'] == 'pendulum_length'
+
+
+def test_the_hardware_graph_has_the_driver_last_and_the_fake_on_request():
+    names = [spec.name for spec in hardware_graph(fake=True)]
+    assert names == ['fake_device', 'controller', 'hardware_driver']
+    assert plant_of(hardware_graph(port='/dev/x')).parameters()['port'] == '/dev/x'
+
+
+@pytest.mark.parametrize('call, says', [
+    (lambda: sim_graph('nosuch'), "unknown scenario 'nosuch'"),
+    (lambda: sim_graph(controller='pid'), "unknown controller 'pid'"),
+    (lambda: sim_graph(mode='fast'), "unknown mode 'fast'"),
+    (lambda: sim_graph(duration_s=float('inf')), 'duration'),
+    (lambda: sim_graph(duration_s=-1.0), 'duration'),
+    (lambda: sim_graph(reading='nosuch'), "unknown reading 'nosuch'"),
+    (lambda: sim_graph(motor='nosuch'), "unknown motor 'nosuch'"),
+    (lambda: sim_graph(extra={'nosuch': {}}), "no node 'nosuch'"),
+])
+def test_a_composition_mistake_is_a_parameter_error(call, says):
+    with pytest.raises(ParameterError, match=says):
+        call()
+
+
+NODE_CLASSES = {
+    'plant_simulator': ('plant_simulator', 'PlantSimulator', ()),
+    'controller': ('controller', 'ControllerNode', ()),
+    'disturbance_injector': ('disturbance_injector', 'DisturbanceInjector', ()),
+    'arm_reference': ('arm_reference', 'ArmReferenceNode', ()),
+    'recorder': ('recorder', 'Recorder', ('output:={tmp}/bag',)),
+    'fake_device': ('fake_device', 'FakeDevice', ('port:={tmp}/tty',)),
+    'hardware_driver': ('hardware_driver', 'HardwareDriver', ('port:={tmp}/none',)),
+}
+
+
+@pytest.mark.parametrize('name', sorted(NODE_CLASSES))
+def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path):
+    """compose.MODEL_PARAMETERS is checked against the nodes themselves, not kept by hand."""
+    module_name, class_name, params = NODE_CLASSES[name]
+    node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
+    args = ['--ros-args'] + [item for p in params for item in ('-p', p.format(tmp=tmp_path))]
+    rclpy.init(args=args, domain_id=99)  # the node classes take the default context
+    try:
+        node = node_class()
+        declared = list(node._parameters)
+        close = getattr(node, 'close', None)
+        if close is not None:
+            close()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    prefixes = {prefix for prefix in MODEL_PREFIXES
+                if any(key.startswith(prefix) for key in declared)}
+    assert prefixes == set(MODEL_PARAMETERS.get(name, ())), name
+
+
+def test_a_spec_of_explicit_values_needs_no_file(tmp_path):
+    spec = NodeSpec('recorder', (), {'output': '/tmp/x', 'custom_data': ['a=b']})
+    assert spec.ros_arguments(str(tmp_path))[:2] == ['--ros-args', '--params-file']
