@@ -106,3 +106,12 @@ def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path):
 def test_a_spec_of_explicit_values_needs_no_file(tmp_path):
     spec = NodeSpec('recorder', (), {'output': '/tmp/x', 'custom_data': ['a=b']})
     assert spec.ros_arguments(str(tmp_path))[:2] == ['--ros-args', '--params-file']
+
+
+def test_remaps_reach_the_command_line(tmp_path):
+    nodes = sim_graph(remaps={'controller': (('/joint_states', '/robot/joint_states'),)})
+    controller = _by_name(nodes)['controller']
+    args = controller.ros_arguments(str(tmp_path))
+    assert args[-2:] == ['-r', '/joint_states:=/robot/joint_states']
+    assert all('-r' not in spec.ros_arguments(str(tmp_path)) for spec in nodes
+               if spec.name != 'controller')

@@ -199,12 +199,15 @@ def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_
         assert max(abs(m.data[0]) for m in newest) <= 0.01
     finally:
         peer.close()
-    for service in ('/controller/reset', '/plant_simulator/reset'):
-        out = ros2(env, 'service', 'call', service, 'std_srvs/srv/Trigger')
-        assert out.returncode == 0 and 'success=True' in out.stdout, out.stdout + out.stderr
-
+    _reset_succeeds(env, '/controller/reset', '/plant_simulator/reset')
     log = _ctrl_c_ends_cleanly(launch)
     assert '[recorder]: closed' in log and (bag / 'metadata.yaml').is_file()
+
+
+def _reset_succeeds(env, *services):
+    for service in services:
+        out = ros2(env, 'service', 'call', service, 'std_srvs/srv/Trigger')
+        assert out.returncode == 0 and 'success=True' in out.stdout, out.stdout + out.stderr
 
 
 def _ctrl_c_ends_cleanly(launch):
@@ -381,8 +384,6 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
         assert min(errors) < 2.0, errors[::20]
     finally:
         peer.close()
-    for service in ('/controller/reset', '/hardware_driver/reset'):
-        out = ros2(env, 'service', 'call', service, 'std_srvs/srv/Trigger')
-        assert out.returncode == 0 and 'success=True' in out.stdout, out.stdout + out.stderr
+    _reset_succeeds(env, '/controller/reset', '/hardware_driver/reset')
     log = _ctrl_c_ends_cleanly(launch)
     assert '[hardware_driver]: done:' in log

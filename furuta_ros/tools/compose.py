@@ -34,7 +34,6 @@ from ..core.params import config_dir, config_path, load_parameters, ParameterErr
 from ..core.params import split_parameters
 from ..core.plant import plant_reading_file, READINGS
 
-PACKAGE = 'furuta_ros'
 # The model parameters a ``/**`` file gives, and the nodes that declare them.
 MODEL_PREFIXES = ('plant.', 'friction.', 'motor.')
 # test_compose.py checks this table against what each node declares.
@@ -43,7 +42,7 @@ MODEL_PARAMETERS = {'plant_simulator': MODEL_PREFIXES, 'fake_device': ('plant.',
 MODES = ('realtime', 'lockstep')
 PLANTS = ('plant_simulator', 'hardware_driver')
 # The QUBE-Servo 2 runs as a reading of its own: its plant for every node, its motor for the
-# simulator, its gains for the controller (docs: QUBE-Servo 2).
+# simulator, its gains for the controller (docs/model.md, "The Quanser QUBE-Servo 2").
 QUBE = 'qube_servo2'
 RUN_READINGS = READINGS + (QUBE,)
 
