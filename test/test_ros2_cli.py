@@ -32,6 +32,8 @@ EXECUTABLES = ('arm_reference', 'controller', 'disturbance_injector', 'fake_devi
                'furuta-ros', 'hardware_driver', 'plant_simulator', 'recorder', 'replayer')
 LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                       reliability=ReliabilityPolicy.RELIABLE)
+OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                     reliability=ReliabilityPolicy.BEST_EFFORT)
 LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                     reliability=ReliabilityPolicy.BEST_EFFORT)
 STOP_DEADLINE_S = 1.0  # issue 10: every node ends within 1 s of SIGINT or SIGTERM
@@ -204,6 +206,15 @@ def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_
     assert '[recorder]: closed' in log and (bag / 'metadata.yaml').is_file()
 
 
+def _lifecycle_set(env, commands, peer, transition):
+    """``ros2 lifecycle set /hardware_driver TRANSITION``, the peer spinning meanwhile."""
+    command = commands('ros2', 'lifecycle', 'set', '/hardware_driver', transition, env=env,
+                       name=transition)
+    assert peer.wait_until(lambda: command.popen.poll() is not None, 60.0)
+    out = command.output()
+    assert command.popen.returncode == 0 and 'Transitioning successful' in out, out
+
+
 def _reset_succeeds(env, *services):
     for service in services:
         out = ros2(env, 'service', 'call', service, 'std_srvs/srv/Trigger')
@@ -292,6 +303,9 @@ def test_every_node_stops_cleanly_under_ros2_run(domain_env, commands, tmp_path,
                 assert nodes[name].popen.poll() is None, nodes[name].output()[-2000:]
             for name in order:
                 results.append((name, signum.name, *_stop_and_measure(nodes[name], signum)))
+    for name in order:  # shown with -s: the stops tried and the slowest, per node
+        took = [r[3] for r in results if r[0] == name]
+        print(f'{name}: {len(took)} stops, slowest {max(took):.3f} s')
     unclean = [r for r in results if r[2] != 0 or r[3] >= STOP_DEADLINE_S or r[4]]
     assert unclean == [], unclean
     if group is _sim_group:
@@ -355,7 +369,7 @@ def test_a_furuta_ros_run_mistake_is_one_line_and_exit_2(tmp_path, args, says):
 
 def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_env, commands,
                                                                        tmp_path):
-    """hardware.launch.py fake:=true autostart:=false; configure, activate; a catch; Ctrl-C."""
+    """hardware.launch.py fake:=true autostart:=false; configure, activate; LQR balances."""
     env, domain = domain_env
     port = tmp_path / 'ttyFURUTA'
     core = os.cpu_count() - 1
@@ -366,24 +380,29 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
                       f'port:={port}', 'controller_type:=lqr', 'autostart:=false',
                       f'params_file:={pinned}', env=env, name='launch')
     _wait_for_node(env, '/hardware_driver')
-    for transition, state in (('configure', 'inactive'), ('activate', 'active')):
-        out = ros2(env, 'lifecycle', 'set', '/hardware_driver', transition)
-        assert out.returncode == 0 and 'Transitioning successful' in out.stdout, (
-            out.stdout + out.stderr)
-        got = ros2(env, 'lifecycle', 'get', '/hardware_driver')
-        assert got.stdout.startswith(state), got.stdout
     peer = Peer(domain)
     try:
-        truth = peer.collect(JointState, '/fake_device/true_state', LATEST)
-        peer.spin_for(6.0)
-        assert len(truth) > 100
-        # The fake holds its start pose (30 deg) until the first push: the launched graph
-        # closes the loop when LQR brings it through upright. How well it holds it on this
-        # VM's stalls is test_hardware_graph.py's question, not this one's.
-        errors = [math.degrees(abs(math.remainder(m.position[1], 2 * math.pi))) for m in truth]
-        assert min(errors) < 2.0, errors[::20]
+        truth = peer.collect(JointState, '/fake_device/true_state', OBSERVE)
+        _lifecycle_set(env, commands, peer, 'configure')
+        assert ros2(env, 'lifecycle', 'get', '/hardware_driver').stdout.startswith('inactive')
+        # Watched from before the activation; no other ros2 command runs during the catch
+        # (each one is a Python start-up competing with the 1 kHz loops on two cores).
+        del truth[:]
+        _lifecycle_set(env, commands, peer, 'activate')
+        peer.spin_for(8.0)
     finally:
         peer.close()
+    assert ros2(env, 'lifecycle', 'get', '/hardware_driver').stdout.startswith('active')
+    errors = [math.degrees(abs(math.remainder(m.position[1], 2 * math.pi))) for m in truth]
+    assert len(errors) > 400 and errors[0] > 25.0, errors[:5]  # held at 30 deg until the push
+    caught = next((k for k, error in enumerate(errors) if error < 2.0), None)
+    assert caught is not None, errors[::20]
+    held = sorted(errors[caught + 200:])  # 2 s after the catch (100 Hz): the overshoot is over
+    assert len(held) > 300, len(held)
+    print(f'caught {caught / 100:.2f} s after configure; then median '
+          f'{held[len(held) // 2]:.2f} deg, max {held[-1]:.1f} deg')
+    # The bounds of test_hardware_graph.py's end-to-end test for LQR.
+    assert held[-1] < 45.0 and held[len(held) // 2] < 1.0, errors[::25]
     _reset_succeeds(env, '/controller/reset', '/hardware_driver/reset')
     log = _ctrl_c_ends_cleanly(launch)
     assert '[hardware_driver]: done:' in log
