@@ -308,12 +308,13 @@ def test_every_node_stops_cleanly_under_ros2_run(domain_env, commands, tmp_path,
         print(f'{name}: {len(took)} stops, slowest {max(took):.3f} s')
     unclean = [r for r in results if r[2] != 0 or r[3] >= STOP_DEADLINE_S or r[4]]
     assert unclean == [], unclean
-    if group is _sim_group:
+    if group is _sim_group:  # the replayer, on a bag the recorder wrote above
         for signum in (signal.SIGINT, signal.SIGTERM):
-            replay = _replayer_group(commands, env, tmp_path, signum.name)['replayer']
-            time.sleep(3.0)
-            code, took, lines = _stop_and_measure(replay, signum)
-            assert (code, lines) == (0, []) and took < STOP_DEADLINE_S, replay.output()
+            for round_index in range(STOP_ROUNDS):
+                replay = _replayer_group(commands, env, tmp_path, signum.name)['replayer']
+                time.sleep(3.0)
+                code, took, lines = _stop_and_measure(replay, signum)
+                assert (code, lines) == (0, []) and took < STOP_DEADLINE_S, replay.output()
 
 
 @pytest.mark.parametrize('node, args, says', [
