@@ -191,14 +191,22 @@ def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_
     refused = ros2(env, 'param', 'set', '/controller', 'dual_ann.kv', '0.0')
     assert 'Setting parameter failed' in refused.stderr, refused.stdout + refused.stderr
     assert _param(env, '/controller', 'dual_ann.kv') == '1.0'
+    # A gain: sign's corrective term is U2 = sign_gain * sign(r), eq. (48).
+    out = ros2(env, 'param', 'set', '/controller', 'dual_ann.sign_gain', '2.5')
+    assert out.returncode == 0 and 'successful' in out.stdout.lower(), out.stdout
     peer = Peer(domain)
     try:
-        # A subscription made after the change sees only commands published after it (the
-        # publisher is volatile); a backlog in this test process cannot mix in older ones.
+        # Subscriptions made after the changes see only what was published after them (the
+        # publishers are volatile); a backlog in this test process cannot mix in older ones.
         newest = peer.collect(Float64MultiArray, '/effort_controller/commands', LATEST)
+        internals = peer.collect(Float64MultiArray, '/controller/internals', LATEST)
         assert peer.wait_matched('/effort_controller/commands', 1, 30.0)
-        assert peer.wait_until(lambda: len(newest) >= 50, 30.0), len(newest)
+        assert peer.wait_matched('/controller/internals', 1, 30.0)
+        assert peer.wait_until(lambda: len(newest) >= 50 and len(internals) >= 50, 30.0)
         assert max(abs(m.data[0]) for m in newest) <= 0.01
+        names = internals[0].layout.dim[0].label.split(',')
+        u_cor = {abs(m.data[names.index('u_cor')]) for m in internals}
+        assert u_cor <= {2.5, 0.0} and 2.5 in u_cor, u_cor
     finally:
         peer.close()
     _reset_succeeds(env, '/controller/reset', '/plant_simulator/reset')
