@@ -153,15 +153,15 @@ def torque_after(rig, killed):
     return [(seconds(m), m.effort[0]) for m in rig.truth if seconds(m) > killed - 0.2]
 
 
-def kill_and_expect_zero_torque(rig, process, within_s):
+def kill_and_expect_zero_torque(rig, process, within_s, signum=signal.SIGKILL):
     """
-    SIGKILL ``process``; assert the fake's motor stops pushing within ``within_s``.
+    Send ``signum`` to ``process``; assert the fake's motor stops pushing within ``within_s``.
 
     Counted on the time the machine ran (PauseProbe): a stop of the whole virtual machine holds
     the driver's watchdog and the device alike, and no deadline in wall time survives it.
     """
     probe = PauseProbe()
-    process.popen.send_signal(signal.SIGKILL)
+    process.popen.send_signal(signum)
     killed = time.time()
     rig.peer.spin_for(1.0)
     probe.stop()
@@ -333,6 +333,19 @@ def test_killing_the_driver_node_zeroes_the_torque_at_once(rig_factory):
     # Mid-catch; one exchange after the kill (the device's watchdog would take 0.5 s).
     kill_and_expect_zero_torque(rig, rig.driver, 0.1)
     assert not process_alive(pid)
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_stopping_the_driver_zeroes_the_torque_then_exits_0(rig_factory, signum):
+    """Ctrl-C or SIGTERM mid-catch: the driver commands zero torque before it exits, with 0."""
+    rig = rig_factory(autostart=False)
+    rig.activate_when_watched()
+    rig.wait_for_push()
+    pid = exchange_pid(rig)
+    kill_and_expect_zero_torque(rig, rig.driver, 0.1, signum)
+    assert rig.driver.popen.wait(5.0) == 0, rig.driver.log()[-2000:]
+    assert not process_alive(pid)
+    assert '[hardware_driver]: done:' in rig.driver.log()
 
 
 def test_the_fake_device_honours_its_500_ms_watchdog(rig_factory):
