@@ -216,7 +216,9 @@ def test_timed_replay_keeps_the_recorded_timing_with_remapping(recorded, tmp_pat
     start = logged[0][0] + 4 * 10 ** 9
     expected = [(s.sec, s.nanosec) for log, s in logged if log >= start]
     assert [(s.header.stamp.sec, s.header.stamp.nanosec) for s in states] == expected
-    # The bag's last 2 s or so, to its end: from 4 s after the first log time, which a late
-    # first /clock can put at ~0.2 s.
-    end = logged[-1][0]
-    assert len(expected) > 0.9 * (end - start) * 1e-6 > 1500
+    # The bag's tail, whole: every state from the first one logged at 4 s on to the bag's last.
+    # How many depends on the log times (a late first /clock moves the start later, clocks
+    # repaired late compress the last log times), about 2 s of the 6 s run.
+    stamps = [(s.sec, s.nanosec) for _, s in logged]
+    assert expected == stamps[len(stamps) - len(expected):]
+    assert len(expected) > 1000
