@@ -349,6 +349,41 @@ def surface_zero_dynamics(p, lam, arm_lambda=0.0, arm_rate_weight=1.0):
     return np.array([c - rho * d, c * lam - d * arm_lambda, e * rho, e * arm_lambda])
 
 
+# RK4 is stable on the real axis for h * lambda < 2.785 and on the imaginary axis for
+# h * lambda < 2.828; a step past 2.5 times the fastest mode's rate is refused.
+RK4_STABLE_STEP = 2.5
+
+
+def fastest_mode_radps(p):
+    """
+    Return the rate (1/s) of the plant's fastest linear mode: the step size RK4 must resolve.
+
+    The larger of the upright linearisation's eigenvalues (gravity: the fall's rate) and of
+    ``M(0)^-1 diag(slope)``, the friction's stiffness, whose slope per joint is the viscous
+    coefficient plus the steepest rise of the smooth Coulomb law (1.5 static / v_s).
+    """
+    a, _, c, d, _ = p.k
+    a_mat, _ = linearize_upright(p)
+    rate = float(np.abs(np.linalg.eigvals(a_mat)).max())
+    if p.friction is not None:
+        f = p.friction
+        slopes = [f.viscous_nms_per_rad[i] + 1.5 * f.coulomb_static_nm[i]
+                  / f.stiction_velocity_radps[i] for i in (0, 1)]
+        m_inv = np.linalg.inv(np.array([[a, c], [c, d]]))
+        rate = max(rate, float(np.abs(np.linalg.eigvals(m_inv @ np.diag(slopes))).max()))
+    return rate
+
+
+def check_step(p, step_s):
+    """Raise ParameterError if RK4 steps of ``step_s`` diverge on the plant ``p``."""
+    rate = fastest_mode_radps(p)
+    if step_s * rate > RK4_STABLE_STEP:
+        raise ParameterError(
+            f'an RK4 step of {step_s:.6g} s diverges on this plant (fastest mode {rate:.4g} '
+            f'1/s, h * rate = {step_s * rate:.3g} > {RK4_STABLE_STEP}): rate_hz * substeps '
+            f'must be at least {rate / RK4_STABLE_STEP:.4g} Hz')
+
+
 class FurutaPlant:
     """
     A stateful plant: the object a simulator node steps.
@@ -364,6 +399,7 @@ class FurutaPlant:
             raise ParameterError('dt_s must be > 0')
         if substeps < 1:
             raise ParameterError('substeps must be >= 1')
+        check_step(params, dt_s / substeps)
         self.params = params
         self.dt_s = float(dt_s)
         self.substeps = int(substeps)

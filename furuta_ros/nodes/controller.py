@@ -8,13 +8,23 @@ Each valid state is passed to the core controller inside the subscription callba
 command is published from that callback: no timer stands between a state and its answer.
 
 A state is rejected, with a throttled warning, and never reaches the adaptation laws when it
-breaks the topic contract (non-finite values, missing joint names, lengths) or when its stamp is
-not newer than the last one accepted (a duplicate or a reordered message).
+breaks the topic contract (non-finite values, missing joint names, lengths), when it is not
+plausible (``plausible.*``: a pendulum angle not wrapped, a rate or an arm angle beyond what a
+sensor can produce; core.plausibility), or when its stamp is ahead of this node's clock by more
+than ``plausible.stamp_ahead_s`` or not newer than the last one accepted (a duplicate or a
+reordered message; a stream whose stamps went back, a restarted plant, is followed again after
+``plausible.restart_after`` states). A step whose torque or weights are not finite anyway
+publishes 0 N m and resets the controller, with an error in the log (core.controllers.base).
+
+The controller must be the only publisher of the command: at its first state it refuses to run
+(exit 1) if another node publishes commands already, and while running it reports a second
+publisher of the command or of /joint_states, in its log and on /diagnostics.
 
 Publishes ``/effort_controller/commands`` (std_msgs/Float64MultiArray, ``data = [u]``) and
 ``~/internals`` (std_msgs/Float64MultiArray: ``data[0]`` the state's stamp in s, then the
 controller's signals; ``layout.dim[0].label`` lists their names, comma-separated).
-Services: ``~/reset`` (std_srvs/Trigger) restores the controller's initial state.
+Services: ``~/reset`` (std_srvs/Trigger) restores the controller's initial state and forgets
+the stream (the last stamp, the held references).
 
 An arm reference on ``/arm_reference`` (sensor_msgs/JointState: ``arm_joint`` position q0_d,
 velocity dq0_d, stamp = from when; the arm_reference node publishes one) is held until its
@@ -30,6 +40,7 @@ balancer and pumps at once. ``mode: balance`` (the default) is the paper's: bala
 from collections import deque
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -38,14 +49,17 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .arm_reference import REFERENCE_TOPIC
+from .peers import PeerConflict, SolePublisher
 from .plant_simulator import COMMAND_TOPIC, ns_from_stamp, STATE_TOPIC
 from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
 from ..core.contract import InvalidMessage, JOINT_NAMES, state_from_joint_state
+from ..core.controllers import ARM_ANGLE_MAX_RAD, spec_value, SWINGUP_SPECS, TORQUE_LIMIT_MAX_NM
 from ..core.controllers import (
     CONTROLLER_TYPES, make_controller, make_swingup, PARAMETER_PREFIX, PARAMETER_SPECS)
-from ..core.controllers import spec_value, SWINGUP_SPECS
 from ..core.params import load_parameters, ParameterError, require_choice, require_float
+from ..core.params import require_int
 from ..core.plant import DEFAULT_PLANT_FILE, FRICTION_DEFAULTS, PlantParams
+from ..core.plausibility import sampling_rate_bound, StampGate, StateBounds
 
 
 MODES = ('balance', 'swingup')
@@ -65,14 +79,23 @@ class ControllerNode(Node):
             raise ParameterError(f'controller_type {self.controller_type!r} is not one of '
                                  f'{list(CONTROLLER_TYPES)}')
         rate = require_float(values, 'rate_hz', 1.0, 20000.0)
+        self.bounds = StateBounds(
+            require_float(values, 'plausible.max_rate_radps', 0.0, sampling_rate_bound(20000.0),
+                          inclusive=False),
+            require_float(values, 'plausible.max_arm_angle_rad', 0.0, ARM_ANGLE_MAX_RAD,
+                          inclusive=False))
+        self._stamps = StampGate(require_float(values, 'plausible.stamp_ahead_s', 0.0, 60.0),
+                                 require_int(values, 'plausible.restart_after', 1, 100000))
         plant = PlantParams.from_parameters(values)
         self.controller = make_controller(self.controller_type, values, 1.0 / rate, plant)
         self.mode = require_choice(values, 'mode', MODES)
         if self.mode == 'swingup':
             self.controller = make_swingup(self.controller, values, plant)
         self._prefix = PARAMETER_PREFIX[self.controller_type]
-        self._last_stamp_ns = None
         self._warnings = ThrottledWarnings(self.get_logger())
+        self._recoveries = 0
+        self._refused = False
+        self.exit_code = 0
         self.executor_kind = values['executor']
         self.rejected = 0
         self.published = 0  # commands, reported at the end to count a recording against
@@ -92,6 +115,11 @@ class ControllerNode(Node):
                                  qos.REFERENCE_CONTROL)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(Trigger, '~/swing_up', self._on_swing_up)
+        self._sole_commander = SolePublisher(self, COMMAND_TOPIC)
+        self._one_plant = SolePublisher(self, STATE_TOPIC, own=0, allowed=1)
+        self._checked_peers = False
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
+        self.create_timer(1.0, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
             f'{self.controller_type} ({self.mode}) at {rate:g} Hz nominal, limit '
@@ -102,14 +130,26 @@ class ControllerNode(Node):
         self._names = []
 
         def add(name, default, description, read_only=True):
-            declare(self, name, default, description, read_only)
             self._names.append(name)
+            return declare(self, name, default, description, read_only)
 
         add('controller_type', 'dual_ann', f'one of {", ".join(CONTROLLER_TYPES)}')
         add('mode', 'balance', 'balance (the paper: balance only) or swingup (swing up from '
                                'hanging, catch with controller_type, again after a fall)')
-        add('rate_hz', 1000.0, 'nominal control rate, Hz (the period when stamps give none)')
-        add('max_torque_nm', 50.0, 'output saturation, N m', read_only=False)
+        rate = add('rate_hz', 1000.0, 'nominal control rate, Hz (the period when stamps give '
+                                      'none)')
+        add('max_torque_nm', 50.0, f'output saturation, N m, in (0, {TORQUE_LIMIT_MAX_NM:g}]',
+            read_only=False)
+        rate = rate if isinstance(rate, float) and 1.0 <= rate <= 20000.0 else 1000.0
+        add('plausible.max_rate_radps', round(sampling_rate_bound(rate), 3),
+            'a state with a faster joint is rejected: pi * rate_hz, the fastest rate an angle '
+            'sampled at rate_hz can show (docs/robustness.md)')
+        add('plausible.max_arm_angle_rad', ARM_ANGLE_MAX_RAD,
+            'a state with a larger |arm angle| is rejected (docs/robustness.md)')
+        add('plausible.stamp_ahead_s', 0.05,
+            "a state stamped further ahead of this node's clock is rejected, s")
+        add('plausible.restart_after', 10,
+            'this many increasing stamps older than the last accepted: the stream restarted')
         add('executor', 'events', 'events (rclpy.experimental.EventsExecutor) or single')
         for controller_type in ('dual_ann', 'moreno', 'sicard', 'lqr'):
             prefix = PARAMETER_PREFIX[controller_type]
@@ -130,22 +170,66 @@ class ControllerNode(Node):
 
     def _on_state(self, msg):
         try:
-            state = state_from_joint_state(msg.name, msg.position, msg.velocity)
+            state = self.bounds.check(
+                state_from_joint_state(msg.name, msg.position, msg.velocity))
         except InvalidMessage as error:
             self._reject(str(error))
             return
         stamp_ns = ns_from_stamp(msg.header.stamp)
-        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
-            self._reject(f'stamp {stamp_ns} ns is not newer than {self._last_stamp_ns} ns')
+        reason = self._stamps.admit(stamp_ns, self._clock_ns())
+        if reason is not None:
+            self._reject(reason)
             return
-        self._last_stamp_ns = stamp_ns
+        if self._stamps.restarted:
+            self.get_logger().warning('the state stream went back in time (a restarted plant?): '
+                                      f'following it from {stamp_ns * 1e-9:.6f} s')
+        if not self._checked_peers and not self._check_sole_commander():
+            return
         self._apply_references(stamp_ns)
         stamp_s = stamp_ns * 1e-9
         self._command.data[0] = self.controller.step(stamp_s, *state)
+        if self.controller.recoveries != self._recoveries:
+            self._recoveries = self.controller.recoveries
+            self._warnings.warn(self.controller.last_recovery, error=True)
         self.command_pub.publish(self._command)
         self._internals.data = [stamp_s] + self.controller.signals
         self.internals_pub.publish(self._internals)
         self.published += 1
+
+    def _clock_ns(self):
+        """Return this node's clock in ns, or None under sim time before the first /clock."""
+        now = self.get_clock().now().nanoseconds
+        return now if now > 0 else None
+
+    def _check_sole_commander(self):
+        """At the first state: refuse to run if another node publishes commands already."""
+        self._checked_peers = True
+        try:
+            self._sole_commander.refuse_if_taken('controllers')
+        except PeerConflict as error:
+            self.get_logger().error(str(error))
+            self._refused = True
+            self.exit_code = 1
+            return False
+        return True
+
+    def finished(self):
+        """Return True once the node refused to run (runtime.spin stops then)."""
+        return self._refused
+
+    def _publish_diagnostics(self):
+        self._sole_commander.check()
+        self._one_plant.check()
+        law = DiagnosticStatus(name='controller: law', hardware_id=self.controller_type)
+        law.level = DiagnosticStatus.WARN if self._recoveries else DiagnosticStatus.OK
+        law.message = (self.controller.last_recovery if self._recoveries else 'running')
+        law.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('published', self.published), ('rejected', self.rejected),
+            ('recoveries', self._recoveries))]
+        array = DiagnosticArray(status=[law, self._sole_commander.status('controller: command'),
+                                        self._one_plant.status('controller: states')])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
 
     def _on_reference(self, msg):
         names = list(msg.name)
@@ -190,8 +274,11 @@ class ControllerNode(Node):
 
     def _on_reset(self, _request, response):
         self.controller.reset()
+        self._stamps.reset()
+        self._references.clear()
         response.success = True
-        response.message = f'{self.controller_type} reset to its initial weights'
+        response.message = (f'{self.controller_type} reset to its initial weights; the last '
+                            'stamp and the held references forgotten')
         return response
 
     def _on_swing_up(self, _request, response):
@@ -211,7 +298,8 @@ class ControllerNode(Node):
             name, value = parameter.name, parameter.value
             if name == 'max_torque_nm':
                 try:
-                    require_float({name: value}, name, 0.0, inclusive=False)
+                    require_float({name: value}, name, 0.0, TORQUE_LIMIT_MAX_NM,
+                                  inclusive=False)
                 except ParameterError as error:
                     return SetParametersResult(successful=False, reason=str(error))
                 updates.append(('max_torque_nm', value))

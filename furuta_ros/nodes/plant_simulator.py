@@ -14,10 +14,18 @@ Two modes (parameter ``mode``):
   simulator computes, as fast as DDS allows.
 
 Both: command watchdog (no fresh command for ``command_timeout_s``: zero torque, logged once),
-torque saturation, ``~/reset`` (std_srvs/Trigger) back to the initial state, disturbances from
-/disturbance (sensor_msgs/JointState events, see furuta_ros.core.disturbance), loop statistics
-on /diagnostics (diagnostic_msgs/DiagnosticArray) every ``stats_period_s``. ``effort`` of each
+torque saturation (a command beyond ``max_torque_nm`` and a disturbance beyond
+``max_disturbance_nm`` are clamped, with a throttled warning), ``~/reset`` (std_srvs/Trigger)
+back to the initial state, disturbances from /disturbance (sensor_msgs/JointState events, see
+furuta_ros.core.disturbance), loop statistics on /diagnostics (diagnostic_msgs/DiagnosticArray) every ``stats_period_s``. ``effort`` of each
 state holds the torques applied on each joint over the period that ended at it.
+
+The plant refuses to start when another node publishes /joint_states already (two plants
+against one controller), and reports a second publisher of the states or the command while it
+runs, in its log and on /diagnostics. A state that is not finite after a step (it cannot be,
+with the torques clamped and the step checked against the plant's fastest mode, core.plant
+``check_step``) is never published: the plant logs an error and resets. ``use_sim_time``
+cannot change while it runs.
 
 A voltage-driven motor (``motor.enabled`` and ``motor.*``, e.g. config/motor_qube_servo2.yaml):
 the saturated command becomes the volts a driver would send at the arm's speed, clipped to the
@@ -29,6 +37,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -36,14 +45,17 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import qos
+from .peers import PeerConflict, SolePublisher
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
 from .runtime import running, spin_until, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
 from ..core.contract import InvalidMessage, JOINT_NAMES, joint_torques, wrap_angle
+from ..core.controllers import ARM_ANGLE_MAX_RAD, TORQUE_LIMIT_MAX_NM
 from ..core.motor import MotorParams
-from ..core.params import load_parameters, ParameterError, require_choice, require_float
-from ..core.params import require_int
+from ..core.params import load_parameters, require_choice, require_float
+from ..core.params import require_int, require_pair
 from ..core.plant import DEFAULT_PLANT_FILE, FRICTION_DEFAULTS, FurutaPlant, PlantParams
+from ..core.plausibility import sampling_rate_bound
 from ..core.timing import LatencyHistogram, LoopStats
 
 MODES = ('realtime', 'lockstep')
@@ -75,18 +87,23 @@ class PlantSimulator(Node):
         self.mode = require_choice(values, 'mode', MODES)
         rate = require_float(values, 'rate_hz', 1.0, 20000.0)
         self.period_ns = int(round(1e9 / rate))
-        self.max_torque_nm = require_float(values, 'max_torque_nm', 0.0, inclusive=False)
-        self.command_timeout_ns = int(1e9 * require_float(values, 'command_timeout_s', 1e-4))
-        self.duration_ns = int(1e9 * require_float(values, 'duration_s', 0.0))
-        self.peer_timeout_s = require_float(values, 'peer_timeout_s', 0.0)
+        self.max_torque_nm = require_float(values, 'max_torque_nm', 0.0, TORQUE_LIMIT_MAX_NM,
+                                           inclusive=False)
+        self.max_disturbance_nm = require_float(values, 'max_disturbance_nm', 0.0,
+                                                TORQUE_LIMIT_MAX_NM)
+        self.command_timeout_ns = int(1e9 * require_float(values, 'command_timeout_s', 1e-4,
+                                                          60.0))
+        self.duration_ns = int(1e9 * require_float(values, 'duration_s', 0.0, 1e7))
+        self.peer_timeout_s = require_float(values, 'peer_timeout_s', 0.0, 3600.0)
         self.wait_for_subscribers = require_int(values, 'wait_for_subscribers', 0, 1000)
         self.wait_for_controller = bool(values['wait_for_controller'])
-        stats_period = require_float(values, 'stats_period_s', 0.01)
-        positions = values['initial_positions_rad']
-        velocities = values['initial_velocities_radps']
-        if len(positions) != 2 or len(velocities) != 2:
-            raise ParameterError('initial_positions_rad and initial_velocities_radps need '
-                                 '[arm, pendulum]')
+        stats_period = require_float(values, 'stats_period_s', 0.01, 3600.0)
+        # The start must be a state the plant's own stream could carry (core.plausibility).
+        positions = require_pair(values, 'initial_positions_rad', -ARM_ANGLE_MAX_RAD,
+                                 ARM_ANGLE_MAX_RAD)
+        velocities = require_pair(values, 'initial_velocities_radps',
+                                  -sampling_rate_bound(rate), sampling_rate_bound(rate))
+        self._rate_bound = sampling_rate_bound(rate)
         self.plant = FurutaPlant(self.params, self.period_ns * 1e-9,
                                  require_int(values, 'substeps', 1, 1000),
                                  (positions[0], positions[1], velocities[0], velocities[1]))
@@ -109,6 +126,7 @@ class PlantSimulator(Node):
         self._watchdog_tripped = False
         self._warnings = ThrottledWarnings(self.get_logger())
         self._last_step_ns = None  # start of the newest period integrated, plant time
+        self.exit_code = 0
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.STATE_PUBLISHER)
         self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
@@ -119,6 +137,9 @@ class PlantSimulator(Node):
         self.create_subscription(JointState, DISTURBANCE_TOPIC, self._on_disturbance,
                                  qos.DISTURBANCE_PLANT)
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self._sole_plant = SolePublisher(self, STATE_TOPIC)
+        self._one_controller = SolePublisher(self, COMMAND_TOPIC, own=0, allowed=1)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(stats_period, self._publish_stats)
         self._message = JointState()
         self._message.name = list(JOINT_NAMES)
@@ -145,6 +166,9 @@ class PlantSimulator(Node):
         add('initial_positions_rad', [0.0, math.radians(30.0)], '[q0, q1] at start and reset')
         add('initial_velocities_radps', [0.0, 0.0], '[dq0, dq1] at start and reset')
         add('max_torque_nm', 50.0, 'arm torque saturation, N m')
+        add('max_disturbance_nm', 50.0,
+            "a disturbance torque beyond this is clamped, N m: the arm's own limit by "
+            'default, the largest torque the integrator step is checked for (docs/robustness.md)')
         add('command_timeout_s', 0.05,
             'watchdog: zero torque when no command is fresher than this; in lockstep, how long '
             'to wait for the command of a state (wall time)')
@@ -171,6 +195,9 @@ class PlantSimulator(Node):
         torque = command_torque(msg, self._warnings)
         if torque is None:
             return
+        if abs(torque) > self.max_torque_nm:
+            self._warnings.warn(f'command {torque:.6g} N m beyond the limit '
+                                f'{self.max_torque_nm:g} N m: clamped')
         now = time.monotonic_ns()
         self._command = torque
         self._command_seq += 1
@@ -191,7 +218,12 @@ class PlantSimulator(Node):
             # Applied from now on; in lockstep the run is no longer the offline one.
             self._warnings.warn(f'disturbance event late by '
                                 f'{(self._last_step_ns - time_ns) * 1e-9:.3f} s')
+        limit = self.max_disturbance_nm
         for joint, torque in torques.items():
+            if abs(torque) > limit:
+                self._warnings.warn(f'disturbance {torque:.6g} N m beyond the limit {limit:g} '
+                                    'N m (max_disturbance_nm): clamped')
+                torque = math.copysign(limit, torque)
             self.schedule.add(disturbance.Event(time_ns, joint, torque))
 
     def _on_reset(self, _request, response):
@@ -200,7 +232,17 @@ class PlantSimulator(Node):
         response.message = 'plant returns to its initial state at the next period'
         return response
 
+    def _on_set_parameters(self, parameters):
+        for parameter in parameters:
+            if parameter.name == 'use_sim_time':
+                return SetParametersResult(
+                    successful=False, reason='use_sim_time cannot change while the plant runs: '
+                    'its stamps would change clock mid-stream (restart it with the new value)')
+        return SetParametersResult(successful=True)
+
     def _publish_stats(self):
+        self._sole_plant.check()
+        self._one_controller.check()
         summary = self.stats.summary()
         self.stats.window_reset()
         age = self._command_age_s()
@@ -211,7 +253,8 @@ class PlantSimulator(Node):
         values = {'mode': self.mode, **{k: f'{v:.9g}' for k, v in {**summary, **run}.items()},
                   'command_age_s': f'{age:.6f}' if age is not None else 'none'}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
+        array = DiagnosticArray(status=[status, self._sole_plant.status('plant_simulator: states'),
+                                        self._one_controller.status('plant_simulator: command')])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)
 
@@ -259,7 +302,12 @@ class PlantSimulator(Node):
         if self.motor is not None:
             speed = self.plant.state[2]
             tau_arm = self.motor.torque_through_amplifier(tau_arm, speed, speed)
-        self.plant.step(tau_arm + d_arm, d_pendulum)
+        state = self.plant.step(tau_arm + d_arm, d_pendulum)
+        if not all(math.isfinite(v) for v in state) or max(
+                abs(state[2]), abs(state[3])) > self._rate_bound:
+            self.get_logger().error(f'implausible state after a step {state}: plant reset to '
+                                    'its initial state')
+            self.plant.reset()
         return (tau_arm + d_arm, d_pendulum)
 
     def drive(self, executor):
@@ -285,6 +333,9 @@ class PlantSimulator(Node):
                 [self.clock_pub] if self.clock_pub is not None else []))
             self.get_logger().info('done: ' + ', '.join(
                 f'{k}={v:.9g}' for k, v in self.run_summary(wall).items()))
+        except PeerConflict as error:
+            self.get_logger().error(str(error))
+            self.exit_code = 1
         except Exception as error:  # noqa: B902 - a dead loop must be visible, not silent
             self.get_logger().error(f'plant loop stopped: {error!r}')
             self.exit_code = 1
@@ -328,6 +379,7 @@ class PlantSimulator(Node):
         """Wait (``peer_timeout_s`` at most) for the subscribers and, if asked, a controller."""
         deadline = time.monotonic() + self.peer_timeout_s
         while self._running() and time.monotonic() < deadline:
+            self._sole_plant.refuse_if_taken('plants')
             controller_ready = not need_controller or (
                 # Matched, not just seen: a command sent before our reader has matched its
                 # writer is lost, and in lockstep that costs a period of zero torque.
@@ -340,6 +392,7 @@ class PlantSimulator(Node):
                     end = time.monotonic() + 0.2  # let discovery complete on both sides
                     while time.monotonic() < end:
                         spin_once(0.02)
+                self._sole_plant.refuse_if_taken('plants')
                 return True
             spin_once(0.01)
         self.get_logger().warning(

@@ -25,15 +25,19 @@ def keep_last(depth, reliability=_RELIABLE, durability=_VOLATILE):
 # the 1 kHz loop as KEEP_ALL would.
 STATE_PUBLISHER = keep_last(2000)
 
-# The controller's subscription to /joint_states. RELIABLE (lockstep needs every state), depth
-# 1: a state that waits behind a newer one is stale for control, so the newest wins.
-STATE_CONTROL = keep_last(1)
+# The controller's subscription to /joint_states, and the plant's to the command: RELIABLE
+# (lockstep needs every state and every answer), and deep enough that a flood cannot push the
+# valid stream out. A reader's history is one queue for all writers, and a message does not say
+# which writer sent it, so with depth 1 a rogue publisher at 10 kHz overwrote the controller's
+# commands before the plant took them (1.4 s of zero torque). Each node takes every message in
+# its queue at each spin and the newest valid one wins (zero-order hold), so a deep queue costs
+# nothing when there is no flood; 100 holds 10 ms of a 10 kHz flood (docs/robustness.md).
+STATE_CONTROL = keep_last(100)
 
-# /effort_controller/commands. RELIABLE, deep for the same reason, so the recorder sees every
-# command; the plant keeps the newest only (depth 1): the motor applies the latest command
-# (zero-order hold).
+# /effort_controller/commands. RELIABLE, deep like the state stream, so the recorder sees
+# every command.
 COMMAND_PUBLISHER = keep_last(2000)
-COMMAND_PLANT = keep_last(1)
+COMMAND_PLANT = keep_last(100)
 
 # /disturbance: events published ahead of their time. The injector's writer is RELIABLE and
 # TRANSIENT_LOCAL with a deep history, so a TRANSIENT_LOCAL reader that joins late (a recorder

@@ -150,14 +150,15 @@ class ThrottledWarnings:
         self.counts = {}
         self._last = {}
 
-    def warn(self, reason):
+    def warn(self, reason, error=False):
         """Count ``reason`` and log it unless its kind was logged less than period_s ago."""
         kind = re.sub(r'[-+]?\d[\d.e+-]*', '#', reason)
         self.counts[kind] = self.counts.get(kind, 0) + 1
         now = time.monotonic()
         if now - self._last.get(kind, -math.inf) >= self.period_s:
             self._last[kind] = now
-            self.logger.warning(f'{reason} ({self.counts[kind]} of this kind so far)')
+            log = self.logger.error if error else self.logger.warning
+            log(f'{reason} ({self.counts[kind]} of this kind so far)')
 
 
 def spin_until(spin_once, deadline_ns):

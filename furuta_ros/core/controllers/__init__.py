@@ -17,6 +17,14 @@ from ..params import load_parameters, ParameterError, require_choice, require_fl
 from ..params import require_int, section
 
 CONTROLLER_TYPES = ('dual_ann', 'sign', 'shl', 'moreno', 'sicard', 'lqr')
+# The upper bound of every gain whose law sets none: 1e4 times the largest default (f_w = 100
+# is 1e2), and a product of it with a plausible rate (pi * 20 kHz, core.plausibility) stays
+# below 1e11, far from overflow. Every parameter has a finite range (docs/robustness.md).
+GAIN_MAX = 1e6
+# The largest torque limit: 200 times the default 50 N m, above any motor of this size.
+TORQUE_LIMIT_MAX_NM = 1e4
+# The arm set-point's range: the plausible arm angle (core.plausibility.StateBounds).
+ARM_ANGLE_MAX_RAD = 1e6
 DEFAULT_CONTROLLER_FILE = 'controller.yaml'
 NODE_NAME = 'controller'
 
@@ -38,7 +46,7 @@ class Spec:
     open_high: bool = False
 
 
-def _f(name, default, description, low=0.0, high=math.inf, kwarg=None, runtime=True,
+def _f(name, default, description, low=0.0, high=GAIN_MAX, kwarg=None, runtime=True,
        open_low=False, open_high=False):
     return Spec(name, kwarg or name, 'float', low, high, default, description, runtime=runtime,
                 open_low=open_low, open_high=open_high)
@@ -50,13 +58,14 @@ def _positive(name, default, description, **kwargs):
 
 _TORQUE_SCALE = _f('torque_scale', 1.0,
                    'multiplies every torque the law computes (not in the paper; 1 = as '
-                   'designed; docs/model.md, QUBE-Servo 2)', 1e-12, runtime=False)
+                   'designed; docs/model.md, QUBE-Servo 2)', 1e-6, 1e6, runtime=False)
 
 _INIT = (
     Spec('init', 'init', 'choice', 0, 0, 'zero', 'initial weights: zero (as printed) or random',
          ('zero', 'random')),
     Spec('init_seed', 'init_seed', 'int', 0, 2 ** 31 - 1, 0, 'seed of the random weights'),
-    _f('init_scale', 0.1, 'random weights are uniform in [-scale, scale]', runtime=False),
+    _f('init_scale', 0.1, 'random weights are uniform in [-scale, scale]', high=10.0,
+       runtime=False),
 )
 
 _DUAL_ANN = (
@@ -75,14 +84,16 @@ _DUAL_ANN = (
     # At most 1 s: the delay line holds one sample per control period.
     _f('e1_delay_s', 0.01, 'delay of e1_delay in (45), s (not in the paper)', high=1.0,
        runtime=False),
+    # At most 1 s too: a low-pass slower than that no longer estimates an acceleration.
     _f('accel_filter_tau_s', 0.005, 'low-pass time constant of the arm-acceleration estimate',
-       runtime=False),
+       high=1.0, runtime=False),
     _f('sign_gain', 1.0, 'gain of sign(r) in U2 (48), N*m'),
     Spec('sign_convention', 'sign_convention', 'choice', 0, 0, 'corrected',
          'output sign of (34): corrected (ERRATA 4) or printed', ('corrected', 'printed')),
     _f('arm_lambda', 0.0, 'lambda0: arm error in r (not in the paper; 0 = its form); stable '
                           'zero dynamics need 0 < lambda0 < lambda', kwarg='arm_lambda'),
-    _f('arm_setpoint', 0.0, 'q0_d, the arm set-point with arm_lambda > 0, rad', -math.inf),
+    _f('arm_setpoint', 0.0, 'q0_d, the arm set-point with arm_lambda > 0, rad',
+       -ARM_ANGLE_MAX_RAD, ARM_ANGLE_MAX_RAD),
     _f('arm_rate_weight', 1.0, 'rho: weight of de0 in r (not in the paper; 1 = its form); '
                                'stable zero dynamics need rho < c / d', 1e-9),
     _TORQUE_SCALE,
@@ -114,7 +125,7 @@ _SICARD = (
 ) + _INIT
 
 _LQR = (
-    Spec('q_diag', 'q_diag', 'floats', 0.0, math.inf, (4.0, 400.0, 1.0, 0.25),
+    Spec('q_diag', 'q_diag', 'floats', 0.0, GAIN_MAX, (4.0, 400.0, 1.0, 0.25),
          'diagonal of Q for [q0, q1, dq0, dq1]', runtime=False),
     _positive('r_weight', 0.25, 'R, weight of u^2', runtime=False),
 )
@@ -200,7 +211,8 @@ def make_controller(controller_type, params, dt_s, plant=None, **overrides):
     """
     kwargs = controller_kwargs(controller_type, params)
     kwargs.update(overrides)
-    max_torque = require_float(params, 'max_torque_nm', 0.0, default=math.inf, inclusive=False)
+    max_torque = require_float(params, 'max_torque_nm', 0.0, TORQUE_LIMIT_MAX_NM,
+                               default=TORQUE_LIMIT_MAX_NM, inclusive=False)
     kwargs.setdefault('max_torque_nm', max_torque)
     if controller_type in _CORRECTIVE:
         controller = DualANN(dt_s, **kwargs)

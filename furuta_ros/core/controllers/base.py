@@ -21,6 +21,12 @@ class Controller:
 
     Subclasses implement ``_reset()`` and ``_compute(dt_s, q0, q1, dq0, dq1) -> torque``.
 
+    The step is guarded: the e-modification bounds the weights for every finite input (the
+    exact integration of :mod:`.neural`), but a product of finite inputs can still overflow. A
+    step whose torque or signals (which hold the weight norms and every internal state) are not
+    finite returns 0 N*m and resets the controller to its initial state; ``recoveries`` counts
+    those steps and ``last_recovery`` says what was not finite, for the node to report.
+
     :param dt_s: the nominal control period; used when two stamps do not give a valid period.
     :param max_torque_nm: symmetric saturation of the output (``inf``: none).
     :param torque_scale: every torque the control law computes is multiplied by this before the
@@ -45,6 +51,8 @@ class Controller:
         self.dt_s = float(dt_s)
         self.max_torque_nm = float(max_torque_nm)
         self.torque_scale = float(torque_scale)
+        self.recoveries = 0
+        self.last_recovery = None
         self.reset()
 
     def reset(self):
@@ -65,12 +73,24 @@ class Controller:
     def step(self, t_s, q0, q1, dq0, dq1):
         """Return the saturated arm torque in N*m for the measurement at ``t_s``."""
         torque = self.torque_scale * self._compute(self._period(t_s), q0, q1, dq0, dq1)
+        if not (math.isfinite(torque) and all(map(math.isfinite, self.signals))):
+            return self._recover(torque)
         limit = self.max_torque_nm
         if torque > limit:
             return limit
         if torque < -limit:
             return -limit
         return torque
+
+    def _recover(self, torque):
+        bad = [name for name, value in zip(self.signal_names, self.signals)
+               if not math.isfinite(value)]
+        self.last_recovery = (f'{self.name}: non-finite '
+                              f'{", ".join(bad) if bad else "torque"} (torque {torque}): '
+                              f'reset to its initial state')
+        self.recoveries += 1
+        self.reset()
+        return 0.0
 
     def set_gain(self, kwarg, value):
         """Change a gain while running (``ros2 param set``); sizes and laws stay fixed."""

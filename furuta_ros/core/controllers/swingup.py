@@ -138,10 +138,15 @@ class SwingUpCatch(Controller):
             self.arm_origin = q0
         elif self.balancing and error > self.release_rad:
             self.request_swing_up()
+        inner = self.balance if self.balancing else self.swing
+        recoveries = inner.recoveries
         if self.balancing:  # q1 near 0 whichever way round the pendulum came up
             torque = self.balance.step(t_s, q0 - self.arm_origin, wrap_angle(q1), dq0, dq1)
         else:
             torque = self.swing.step(t_s, q0, q1, dq0, dq1)
+        if inner.recoveries != recoveries:  # the guard of Controller.step reset it
+            self.recoveries += 1
+            self.last_recovery = inner.last_recovery
         self.signals = [float(self.balancing), float(self.catches)] + (
             [0.0] * len(self.swing.signal_names) if self.balancing else list(self.swing.signals))
         limit = self.max_torque_nm

@@ -1,0 +1,75 @@
+"""
+Sole publishers: a node that must be alone on a topic watches the graph for a second writer.
+
+The plant (and the driver) must be the only publisher of /joint_states, the controller the
+only publisher of the command: two plants feed one controller two pendulums' states, two
+controllers fight over one arm. A message does not say who sent it (rclpy 7.1's MessageInfo
+holds timestamps and sequence numbers, not the publisher's gid), so the graph is where a second
+writer shows: ``get_publishers_info_by_topic`` lists every writer with its node's name, a
+duplicate of this node's own name included.
+"""
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+
+class PeerConflict(RuntimeError):
+    """Another node already publishes on a topic this node must be alone on."""
+
+
+class SolePublisher:
+    """
+    Watch that ``node`` is the only publisher of ``topic``, or one of ``allowed + 1``.
+
+    ``own`` is how many writers ``node`` itself has on the topic; ``allowed`` others may
+    publish there (a controller watching its one plant).
+
+    ``check()`` returns the others' names and logs an error when they change (a second
+    publisher appears, or goes); ``status()`` is the /diagnostics entry.
+    """
+
+    def __init__(self, node, topic, own=1, allowed=0):
+        self.node, self.topic, self.own, self.allowed = node, topic, own, allowed
+        self.others = []
+
+    def _other_publishers(self):
+        infos = self.node.get_publishers_info_by_topic(self.topic)
+        names = sorted(f'{info.node_namespace.rstrip("/")}/{info.node_name}' for info in infos)
+        me = f'{self.node.get_namespace().rstrip("/")}/{self.node.get_name()}'
+        for _ in range(self.own):  # this node's own writers; a namesake's remain listed
+            if me in names:
+                names.remove(me)
+        return names
+
+    def check(self):
+        """Return the other publishers' node names, logging when the set changes."""
+        others = self._other_publishers()
+        if len(others) <= self.allowed:
+            others = []
+        if others != self.others:
+            if others:
+                self.node.get_logger().error(
+                    f'{len(others)} publishers on {self.topic} ({", ".join(others)}): '
+                    f'{"one is" if self.allowed else "this node must be"} the only one')
+            else:
+                self.node.get_logger().info(f'one publisher on {self.topic} again')
+            self.others = others
+        return others
+
+    def refuse_if_taken(self, what):
+        """Raise PeerConflict if another node already publishes on the topic."""
+        others = self._other_publishers()
+        if len(others) > self.allowed:
+            raise PeerConflict(f'{", ".join(others)} already publish(es) on {self.topic}: '
+                               f'refusing to run two {what} against one')
+
+    def status(self, name):
+        """Return a DiagnosticStatus: ERROR while others publish on the topic."""
+        status = DiagnosticStatus(name=name, hardware_id=self.topic)
+        if self.others:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'{len(self.others)} other publisher(s) on {self.topic}'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = f'sole publisher on {self.topic}'
+        status.values = [KeyValue(key='other_publishers', value=','.join(self.others))]
+        return status
