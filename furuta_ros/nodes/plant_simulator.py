@@ -17,8 +17,9 @@ Both: command watchdog (no fresh command for ``command_timeout_s``: zero torque,
 torque saturation (a command beyond ``max_torque_nm`` and a disturbance beyond
 ``max_disturbance_nm`` are clamped, with a throttled warning), ``~/reset`` (std_srvs/Trigger)
 back to the initial state, disturbances from /disturbance (sensor_msgs/JointState events, see
-furuta_ros.core.disturbance), loop statistics on /diagnostics (diagnostic_msgs/DiagnosticArray) every ``stats_period_s``. ``effort`` of each
-state holds the torques applied on each joint over the period that ended at it.
+furuta_ros.core.disturbance), loop statistics on /diagnostics (diagnostic_msgs/DiagnosticArray)
+every ``stats_period_s``. ``effort`` of each state holds the torques applied on each joint over
+the period that ended at it.
 
 The plant refuses to start when another node publishes /joint_states already (two plants
 against one controller), and reports a second publisher of the states or the command while it
