@@ -48,29 +48,31 @@ class DisturbanceInjector(Node):
             names.append(name)
         reject_undeclared(self)
         values = parameter_values(self, names)
-        self.events = disturbance.events_from_parameters(values,
-                                                         require_float(values, 'horizon_s', 0.0))
-        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0))
-        self._next = 0
+        # Generated as they fall due, not all at start: an hour of 1 ms noise is 3.6 million.
+        self._events = disturbance.iter_events_from_parameters(values, values['horizon_s'])
+        self._pending = next(self._events, None)
+        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0, 60.0))
+        self.published = 0
         self.origin = PlantTimeOrigin(self, STATE_TOPIC, qos.STATE_PEEK)
         self.pub = self.create_publisher(JointState, DISTURBANCE_TOPIC, qos.DISTURBANCE)
-        self.create_timer(require_float(values, 'publish_period_s', 1e-3), self._publish_due)
-        self.get_logger().info(f'{values["kind"]} on {values["joint"]}: {len(self.events)} '
-                               f'events, published {self.lookahead_ns * 1e-9:g} s ahead')
+        self.create_timer(require_float(values, 'publish_period_s', 1e-3, 10.0),
+                          self._publish_due)
+        self.get_logger().info(f'{values["kind"]} on {values["joint"]}: published '
+                               f'{self.lookahead_ns * 1e-9:g} s ahead')
 
     def _publish_due(self):
         if self.origin.ns is None:
             return
         horizon = self.get_clock().now().nanoseconds + self.lookahead_ns
-        while self._next < len(self.events):
-            event = self.events[self._next]
+        while (event := self._pending) is not None:
             time_ns = self.origin.ns + event.time_ns
             if time_ns > horizon:
                 break
             msg = JointState(name=[JOINT_NAMES[event.joint]], effort=[event.torque_nm])
             msg.header.stamp = stamp_from_ns(time_ns)
             self.pub.publish(msg)
-            self._next += 1
+            self.published += 1
+            self._pending = next(self._events, None)
 
 
 def main(args=None):

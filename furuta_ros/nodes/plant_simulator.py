@@ -295,7 +295,7 @@ class PlantSimulator(Node):
 
     def _step(self, tau_arm, time_ns):
         self._last_step_ns = time_ns
-        d_arm, d_pendulum = self.schedule.torques(time_ns)
+        d_arm, d_pendulum = self.schedule.torques(time_ns, forget_past=True)
         if self._reset_requested:
             self._reset_requested = False
             self.plant.reset()
