@@ -9,8 +9,8 @@ node parameter; its default and the reason for it are in docs/robustness.md:
 - the pendulum angle is wrapped to [-pi, pi) by every publisher of the contract;
 - a rate is below ``pi * rate_hz``: a joint turning more than half a revolution per sample
   cannot be measured by sampling its angle (the driver's rates are encoder differences over one
-  period), and no plant of ``config/`` gets within two orders of magnitude of it under its
-  torque limit;
+  period). The paper's plant, its pendulum falling from upright and the arm driven at the 50 N m
+  limit for 3 s, reaches 876 rad/s, under a third of the bound at 1 kHz;
 - the arm angle is below ``max_arm_angle_rad``: the arm turns freely, but beyond 1e6 rad (160,000
   revolutions) a double no longer holds it to 1e-10 rad, and no run gets there;
 - a stamp is not more than ``ahead_tolerance_s`` ahead of the receiver's clock, and newer than

@@ -54,6 +54,11 @@ class HardwareDriver(LifecycleNode):
 
     def __init__(self):
         super().__init__('hardware_driver')
+        # rclpy 7.1's change_state service raises ("Transition is not registered") for a
+        # transition the current state does not have, and the exception ends the process:
+        # such a request is refused here, with its reason, and the node runs on.
+        self._serve_change_state = self._service_change_state.callback
+        self._service_change_state.callback = self._on_change_state
         names = self._declare_parameters()
         reject_undeclared(self)
         values = parameter_values(self, names)
@@ -141,6 +146,19 @@ class HardwareDriver(LifecycleNode):
                 {k: v for k, v in values.items() if k.startswith('motor.')}))
 
     # -- lifecycle --
+    def _on_change_state(self, request, response):
+        available = {(t[0], t[1]) for t in self._state_machine.available_transitions}
+        wanted = request.transition
+        if not any(wanted.id == tid if not wanted.label else wanted.label == label
+                   for tid, label in available):
+            current = self._state_machine.current_state[1]
+            self.get_logger().warning(
+                f'transition {wanted.label or wanted.id} refused: not available in state '
+                f'{current} (available: {", ".join(sorted(label for _, label in available))})')
+            response.success = False
+            return response
+        return self._serve_change_state(request, response)
+
     def _transition(self, request, *args, next_state):
         success, message = self.exchange.request(request, *args)
         if not success:

@@ -25,7 +25,8 @@ The plant refuses to start when another node publishes /joint_states already (tw
 against one controller), and reports a second publisher of the states or the command while it
 runs, in its log and on /diagnostics. A state that is not finite after a step (it cannot be,
 with the torques clamped and the step checked against the plant's fastest mode, core.plant
-``check_step``) is never published: the plant logs an error and resets. ``use_sim_time``
+``check_step``) is never published: the plant logs an error and resets. A rate beyond the
+plausible ``pi * rate_hz`` (core.plausibility) is reported. ``use_sim_time``
 cannot change while it runs.
 
 A voltage-driven motor (``motor.enabled`` and ``motor.*``, e.g. config/motor_qube_servo2.yaml):
@@ -304,11 +305,13 @@ class PlantSimulator(Node):
             speed = self.plant.state[2]
             tau_arm = self.motor.torque_through_amplifier(tau_arm, speed, speed)
         state = self.plant.step(tau_arm + d_arm, d_pendulum)
-        if not all(math.isfinite(v) for v in state) or max(
-                abs(state[2]), abs(state[3])) > self._rate_bound:
-            self.get_logger().error(f'implausible state after a step {state}: plant reset to '
+        if not all(math.isfinite(v) for v in state):
+            self.get_logger().error(f'non-finite state after a step {state}: plant reset to '
                                     'its initial state')
             self.plant.reset()
+        elif max(abs(state[2]), abs(state[3])) > self._rate_bound:
+            self._warnings.warn(f'a joint turns faster than pi * rate_hz ({state[2]:.6g}, '
+                                f'{state[3]:.6g} rad/s): the controller rejects these states')
         return (tau_arm + d_arm, d_pendulum)
 
     def drive(self, executor):

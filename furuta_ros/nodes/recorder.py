@@ -19,6 +19,7 @@ cleanly; after a SIGKILL, ``furuta-ros bag repair`` recovers every complete chun
 import bisect
 from datetime import datetime
 import importlib
+import os
 import struct
 import time
 
@@ -30,6 +31,7 @@ from . import qos
 from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from ..bag import layout
 from ..bag.writer import QueuedBagWriter
+from ..core.params import ParameterError, require_float, require_int
 
 CONTRACT_TYPES = {
     '/joint_states': 'sensor_msgs/msg/JointState',
@@ -110,12 +112,23 @@ class Recorder(Node):
             names.append(name)
         reject_undeclared(self)
         values = parameter_values(self, names)
+        # Every value is checked before the bag directory is created: a refused start leaves
+        # nothing behind that would block the next one.
         self.output = values['output'] or datetime.now().strftime('furuta_bag_%Y%m%d_%H%M%S')
-        self.poll_period_s = values['poll_period_s']
-        self.discovery_period_s = values['discovery_period_s']
+        if os.path.exists(self.output):
+            raise ParameterError(f'output {self.output} exists already: a bag is never '
+                                 'overwritten (rosbag2 refuses too)')
+        self.poll_period_s = require_float(values, 'poll_period_s', 1e-3, 1.0)
+        self.discovery_period_s = require_float(values, 'discovery_period_s', 0.01, 60.0)
+        # At least 1 KiB (a chunk must hold a message); at most 1 GiB, held in memory.
+        chunk_kib = require_int(values, 'chunk_size_kib', 1, 1024 * 1024)
         self._drained = []
+        malformed = [entry for entry in values['custom_data'] if entry and '=' not in entry]
+        if malformed:
+            raise ParameterError(f'custom_data entries must be key=value, got {malformed}')
         custom = dict(entry.split('=', 1) for entry in values['custom_data'] if '=' in entry)
-        self.writer = QueuedBagWriter(self.output, chunk_size=1024 * values['chunk_size_kib'],
+        stop_after_idle_s = require_float(values, 'stop_after_idle_s', 0.0, 3600.0)
+        self.writer = QueuedBagWriter(self.output, chunk_size=1024 * chunk_kib,
                                       custom_data=custom)
         self.counts = {}
         self._registered = set()
@@ -134,7 +147,7 @@ class Recorder(Node):
                 self._subscribe(topic, CONTRACT_TYPES[topic], qos.RECORD)
             else:
                 self._pending.append(topic)
-        self.stop_after_idle_s = values['stop_after_idle_s']
+        self.stop_after_idle_s = stop_after_idle_s
         self._last_message = None
         self._finished = False
         self._main_topic = values['topics'][0] if values['topics'] else None
