@@ -80,10 +80,9 @@ class ControllerNode(Node):
                                  f'{list(CONTROLLER_TYPES)}')
         rate = require_float(values, 'rate_hz', 1.0, 20000.0)
         self.bounds = StateBounds(
-            require_float(values, 'plausible.max_rate_radps', 0.0, sampling_rate_bound(20000.0),
-                          inclusive=False),
-            require_float(values, 'plausible.max_arm_angle_rad', 0.0, ARM_ANGLE_MAX_RAD,
-                          inclusive=False))
+            require_float(values, 'plausible.max_rate_radps', 1e-3,
+                          round(sampling_rate_bound(20000.0), 3)),
+            require_float(values, 'plausible.max_arm_angle_rad', 1e-3, ARM_ANGLE_MAX_RAD))
         self._stamps = StampGate(require_float(values, 'plausible.stamp_ahead_s', 0.0, 60.0),
                                  require_int(values, 'plausible.restart_after', 1, 100000))
         plant = PlantParams.from_parameters(values)

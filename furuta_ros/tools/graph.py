@@ -23,6 +23,7 @@ import numpy as np
 
 from .compose import NodeSpec, PLANTS
 from ..core.contract import JOINT_NAMES
+from ..core.metrics import FALL_LIMIT_RAD
 
 __all__ = ['DomainLease', 'graph_environment', 'NodeSpec', 'Process', 'run_graph']
 
@@ -138,6 +139,9 @@ class GraphResult:
     exit_codes: dict
     logs: dict
     interrupted: bool = False
+    states_seen: int = 0  # all the states that arrived, kept or not (KEPT_SAMPLES)
+    commands_seen: int = 0
+    late_fall_ns: int = None  # the stamp of a fall after the kept states, if any
 
     @property
     def t(self):
@@ -146,8 +150,48 @@ class GraphResult:
             np.zeros(0))
 
 
+# The supervisor keeps the first 10 minutes of a run at 1 kHz (600,000 states, 36 MB); past
+# them it only counts and watches for a fall, so its memory stays flat however long a run goes.
+KEPT_SAMPLES = 600_000
+_BLOCK = 60_000
+
+
+class _Columns:
+    """Float columns that grow by blocks up to ``capacity`` rows, then keep no more."""
+
+    def __init__(self, width, capacity=KEPT_SAMPLES, dtype=float):
+        self.width, self.capacity, self.dtype = width, capacity, dtype
+        self._data = np.empty((0, width), dtype=dtype)
+        self.rows = 0  # kept
+        self.seen = 0  # offered
+
+    def append(self, row):
+        """Keep ``row`` if there is room; return False once the capacity is reached."""
+        self.seen += 1
+        if self.rows >= self.capacity:
+            return False
+        if self.rows == len(self._data):
+            grown = np.empty((min(len(self._data) + _BLOCK, self.capacity), self.width),
+                             dtype=self.dtype)
+            grown[:self.rows] = self._data[:self.rows]
+            self._data = grown
+        self._data[self.rows] = row
+        self.rows += 1
+        return True
+
+    def array(self):
+        """Return the kept rows (a copy)."""
+        return self._data[:self.rows].copy()
+
+
 class _Collector:
-    """The supervisor's rclpy side: collects /joint_states and commands of the run."""
+    """
+    The supervisor's rclpy side: collects /joint_states and commands of the run.
+
+    The first ``KEPT_SAMPLES`` of each are kept; later ones are counted, and the first later
+    state beyond the fall limit is remembered (``late_fall_ns``), so a long run's fall is
+    reported though its states are not kept.
+    """
 
     def __init__(self, domain_id, subscribe=True):
         import rclpy
@@ -159,7 +203,10 @@ class _Collector:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('furuta_run_supervisor', context=self.context)
         lossless = RECORD  # keep every sample, as the recorder does
-        self.stamps, self.states, self.efforts, self.commands = [], [], [], []
+        self.stamps = _Columns(1, dtype=np.int64)
+        self.states = _Columns(6)  # q0, q1, dq0, dq1, effort arm, effort pendulum
+        self.commands = _Columns(1)
+        self.late_fall_ns = None
         if subscribe:
             self.node.create_subscription(JointState, '/joint_states', self._on_state,
                                           lossless)
@@ -171,13 +218,21 @@ class _Collector:
 
     def _on_state(self, msg):
         names = list(msg.name)
-        arm, pendulum = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
-        self.stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        self.states.append((msg.position[arm], msg.position[pendulum], msg.velocity[arm],
-                            msg.velocity[pendulum]))
-        effort = list(msg.effort)
-        self.efforts.append((effort[arm], effort[pendulum]) if len(effort) == len(names)
-                            else (0.0, 0.0))
+        try:
+            arm, pendulum = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
+            position, velocity = msg.position, msg.velocity
+            effort = list(msg.effort)
+            efforts = ((effort[arm], effort[pendulum]) if len(effort) == len(names)
+                       else (0.0, 0.0))
+            row = (position[arm], position[pendulum], velocity[arm], velocity[pendulum],
+                   *efforts)
+        except (ValueError, IndexError):
+            return  # not the contract's: the controller rejects it, and so does this record
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.states.append(row):
+            self.stamps.append(stamp)
+        elif self.late_fall_ns is None and abs(row[1]) > FALL_LIMIT_RAD:
+            self.late_fall_ns = stamp
 
     def _on_command(self, msg):
         self.commands.append(msg.data[0] if len(msg.data) == 1 else float('nan'))
@@ -260,12 +315,12 @@ def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None,
         for name, code in codes.items():
             if code not in (0, -signal.SIGINT):
                 stream.write(f'{name} exited with {code}; its log:\n{logs[name][-2000:]}\n')
+    states = collector.states.array()
     return GraphResult(
-        stamps_ns=np.array(collector.stamps, dtype=np.int64),
-        state=np.array(collector.states, dtype=float).reshape(-1, 4),
-        effort=np.array(collector.efforts, dtype=float).reshape(-1, 2),
-        commands=np.array(collector.commands, dtype=float), exit_codes=codes, logs=logs,
-        interrupted=interrupted)
+        stamps_ns=collector.stamps.array()[:, 0], state=states[:, :4], effort=states[:, 4:],
+        commands=collector.commands.array()[:, 0], exit_codes=codes, logs=logs,
+        interrupted=interrupted, states_seen=collector.states.seen,
+        commands_seen=collector.commands.seen, late_fall_ns=collector.late_fall_ns)
 
 
 def _wait_for_peers(collector, processes, timeout_s):

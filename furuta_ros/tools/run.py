@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import json
 import os
 import re
+import signal
 import sys
 
 import numpy as np
@@ -17,9 +18,11 @@ import numpy as np
 from .compose import MODES, plant_of, QUBE, RUN_READINGS, sim_graph
 from .graph import run_graph
 from ..core.metrics import FALL_LIMIT_RAD, run_outcome, swingup_metrics
+from ..core.params import ParameterError
 from ..core.plant import READINGS
 
-__all__ = ['graph_nodes', 'main', 'MODES', 'outcome', 'QUBE', 'run_scenario', 'RUN_READINGS']
+__all__ = ['failures', 'graph_nodes', 'main', 'MODES', 'outcome', 'QUBE', 'run_scenario',
+           'RUN_READINGS']
 
 
 @dataclass
@@ -72,12 +75,33 @@ def outcome(graph, scenario, controller, mode, reading, expected_states=None):
         fell, fall_time = not metrics['success'], None
     else:
         fell, fall_time, metrics = run_outcome(t, state[:, 0], state[:, 1], graph.commands)
+        if not fell and graph.late_fall_ns is not None:  # after the states kept
+            fell, fall_time = True, (graph.late_fall_ns - graph.stamps_ns[0]) * 1e-9
+    states = max(graph.states_seen, len(t))
     return RunOutcome(
-        scenario=scenario, controller=controller, mode=mode, reading=reading, states=len(t),
-        commands=len(graph.commands),
-        missing_periods=max(expected_states - len(t), 0) if expected_states else 0,
+        scenario=scenario, controller=controller, mode=mode, reading=reading, states=states,
+        commands=max(graph.commands_seen, len(graph.commands)),
+        missing_periods=max(expected_states - states, 0) if expected_states else 0,
         fell=fell, fall_time_s=fall_time, metrics=metrics,
         exit_codes=graph.exit_codes, plant_summary=plant_summary(graph.logs), graph=graph)
+
+
+def failures(result):
+    """
+    Return what went wrong with the run itself, as lines: each node that failed, no states.
+
+    A node failed when it exited other than 0 (or -2, the SIGINT that ended it): the line
+    gives its exit code and its last log line. A run is reported balanced only without any.
+    """
+    lines = []
+    for name, code in result.exit_codes.items():
+        if code in (0, -signal.SIGINT):
+            continue
+        log = [line for line in result.graph.logs.get(name, '').splitlines() if line.strip()]
+        lines.append(f'{name} exited {code}: {log[-1] if log else "(no output)"}')
+    if not result.states and not result.graph.interrupted:
+        lines.append('no state arrived from the plant')
+    return lines
 
 
 def plant_summary(logs):
@@ -106,12 +130,21 @@ def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=No
 
 def main(args):
     """Handle ``furuta-ros run``; return the exit code."""
+    if args.duration is not None and not 0.0 <= args.duration <= 1e7:
+        raise ParameterError(f'--duration {args.duration:g}: seconds of plant time in '
+                             '[0, 1e7] (0 runs until Ctrl-C)')
+    if args.record and os.path.exists(args.record):
+        raise ParameterError(f'--record {args.record}: exists already (a bag is never '
+                             'overwritten)')
     result = run_scenario(args.scenario, args.controller, args.mode, args.duration,
                           args.reading, args.friction, stream=sys.stderr, log_dir=args.out,
                           record=args.record, motor=args.motor,
                           params_files=tuple(args.params_file))
     row = result.row()
-    if 'time_to_upright_s' in row:
+    failed = failures(result)
+    if failed:
+        status = 'FAILED (' + '; '.join(failed) + ')'
+    elif 'time_to_upright_s' in row:
         upright = row['time_to_upright_s']
         status = 'not upright' if result.fell else f'upright at {upright:.3f} s'
     else:
@@ -133,7 +166,6 @@ def main(args):
         np.savez(os.path.join(args.out, 'states.npz'), stamps_ns=graph.stamps_ns,
                  state=graph.state, effort=graph.effort, commands=graph.commands)
         print(f'  wrote {args.out}/run.json, states.npz and the node logs')
-    if result.graph.interrupted:
+    if result.graph.interrupted and not failed:
         return 130
-    failed = any(code not in (0, -2) for code in result.exit_codes.values())
     return 1 if failed else 0
