@@ -105,9 +105,32 @@ class Graph:
             process.stop()
 
 
+class _FirstFreeLease:
+    """A DomainLease on ``domain_id`` or, if another suite holds it, the next free test id."""
+
+    def __init__(self, domain_id):
+        self.domain_id, self._held = domain_id, None
+
+    def __enter__(self):
+        """Lease the first free id of 1..19, starting at ``domain_id``."""
+        for offset in range(19):
+            candidate = (self.domain_id - 1 + offset) % 19 + 1
+            try:
+                self._held = DomainLease(candidate).__enter__()
+            except RuntimeError:
+                continue
+            self.domain_id = candidate
+            return self
+        raise RuntimeError('every test domain 1..19 is leased')
+
+    def __exit__(self, *exc):
+        """Release the lease."""
+        self._held.__exit__(*exc)
+
+
 def lease(domain_id):
-    """Return a DomainLease for ``domain_id``."""
-    return DomainLease(domain_id)
+    """Return a lease of ``domain_id``, or of the next free test domain if it is taken."""
+    return _FirstFreeLease(domain_id)
 
 
 # A loop that sleeps 1 ms and prints every gap of more than 5 ms between two wake-ups, in wall

@@ -212,6 +212,41 @@ def test_a_hard_killed_bag_is_readable_after_repair(tmp_path):
     assert os.path.exists(path + '.orig')
 
 
+_CUT_BAG = """
+import os, sys
+from furuta_ros.bag.writer import BagWriter
+writer = BagWriter(sys.argv[1])
+writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+payload = bytes(range(256))  # about a JointState's size
+for k in range(int(sys.argv[2])):
+    writer.write('/joint_states', payload, k * 1000000)
+writer._stream.flush()
+os.truncate(writer.path, os.path.getsize(writer.path) - 1000)  # killed inside a chunk
+os._exit(0)
+"""
+_REPAIR_PEAK = """
+import resource, sys
+from furuta_ros.bag.repair import repair
+count, _ = repair(sys.argv[1])
+print(count, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def test_repair_streams_its_memory_is_a_chunks_not_the_files(tmp_path):
+    """Peak RSS of a repair: a 13 MB and a 64 MB bag within 10 MB (it held every message)."""
+    import subprocess
+    import sys
+    peaks = []
+    for count in (50_000, 250_000):
+        bag = str(tmp_path / f'cut{count}')
+        subprocess.run([sys.executable, '-c', _CUT_BAG, bag, str(count)], check=True)
+        out = subprocess.run([sys.executable, '-c', _REPAIR_PEAK, bag], check=True,
+                             capture_output=True, text=True).stdout.split()
+        assert int(out[0]) > 0.98 * count
+        peaks.append(int(out[1]) / 1024.0)  # ru_maxrss is in KiB on Linux
+    assert peaks[1] - peaks[0] < 10.0, peaks
+
+
 def test_vectorised_joint_state_decoding_equals_rclpys_deserializer():
     import numpy as np
     from furuta_ros.bag.cdr import decode_joint_states

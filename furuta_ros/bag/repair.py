@@ -32,9 +32,28 @@ def _custom_data(record):
     return info.get('custom_data') or {}
 
 
+def _scan(path):
+    """Return the schemas, channels and custom data of a file: its small records, one pass."""
+    schemas, channels, custom = {}, {}, {}
+    for record in _records(path):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Metadata) and record.name == 'furuta_ros':
+            custom = dict(record.metadata)
+        elif isinstance(record, Metadata) and record.name == 'rosbag2':
+            custom = _custom_data(record)
+    return schemas, channels, custom
+
+
 def repair(bag):
     """
     Rewrite a truncated bag; return (messages recovered, path of the repaired .mcap).
+
+    Two passes over the file, both streamed: the first finds the schemas, channels and custom
+    data, the second copies each message as it is read, so the memory held is a chunk's (the
+    reader's and the writer's), whatever the size of the bag.
 
     :param bag: a bag directory or .mcap file written in rosbag2's layout.
     """
@@ -42,18 +61,7 @@ def repair(bag):
     bag_dir = os.path.dirname(os.path.abspath(source))
     original = source + '.orig'
     os.replace(source, original)
-    schemas, channels, messages, custom = {}, {}, [], {}
-    for record in _records(original):
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Message):
-            messages.append(record)
-        elif isinstance(record, Metadata) and record.name == 'furuta_ros':
-            custom = dict(record.metadata)
-        elif isinstance(record, Metadata) and record.name == 'rosbag2':
-            custom = _custom_data(record)
+    schemas, channels, custom = _scan(original)
     temporary = bag_dir + '.repairing'
     writer = BagWriter(temporary, file_name=os.path.basename(source), custom_data=custom)
     for channel in channels.values():
@@ -62,13 +70,15 @@ def repair(bag):
         writer.add_topic(channel.topic, schema.name if schema else '', profiles,
                          channel.metadata.get('topic_type_hash', ''),
                          definition=schema.data.decode('utf-8') if schema else '')
-    for message in messages:
-        channel = channels.get(message.channel_id)
-        if channel is not None:
-            writer.write(channel.topic, message.data, message.log_time, message.publish_time)
+    recovered = 0
+    for record in _records(original):
+        if isinstance(record, Message) and record.channel_id in channels:
+            writer.write(channels[record.channel_id].topic, record.data, record.log_time,
+                         record.publish_time)
+            recovered += 1
     writer.close()
     repaired = os.path.join(bag_dir, os.path.basename(source))
     os.replace(os.path.join(temporary, writer.relative_file), repaired)
     os.replace(os.path.join(temporary, 'metadata.yaml'), os.path.join(bag_dir, 'metadata.yaml'))
     os.rmdir(temporary)
-    return len(messages), repaired
+    return recovered, repaired

@@ -1,0 +1,282 @@
+"""
+A rogue in the graph: absurd messages, a second plant or controller, a flood, bad parameters.
+
+Real node processes on the test's own domain; the test's peer node plays the rogue. Each case
+asserts that the node keeps running (or refuses to start, in one line), says what happened, and
+that the pendulum keeps balancing where physics allows.
+"""
+
+import math
+import os
+import subprocess
+import sys
+import time
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.srv import ChangeState
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .graph_helpers import Graph, lease, next_domain, Peer
+
+
+@pytest.fixture
+def domain():
+    with lease(next_domain()) as held:
+        yield held.domain_id
+
+
+@pytest.fixture
+def graph(domain, tmp_path):
+    started = Graph(domain, str(tmp_path))
+    yield started
+    started.stop()
+
+
+@pytest.fixture
+def peer(domain):
+    node = Peer(domain)
+    yield node
+    node.close()
+
+
+def _stamp_ns(ns):
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _state(stamp_ns, q1=0.2, dq0=0.0):
+    msg = JointState(name=['arm_joint', 'pendulum_joint'], position=[0.0, q1],
+                     velocity=[dq0, 0.0])
+    msg.header.stamp = _stamp_ns(stamp_ns)
+    return msg
+
+
+def _now_ns():
+    return time.time_ns()
+
+
+def _set(peer, node, name, value):
+    kinds = {bool: ('bool_value', ParameterType.PARAMETER_BOOL),
+             float: ('double_value', ParameterType.PARAMETER_DOUBLE)}
+    field, kind = kinds[type(value)]
+    parameter = Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))
+    response = peer.call(SetParameters, f'/{node}/set_parameters',
+                         SetParameters.Request(parameters=[parameter]))
+    return response.results[0]
+
+
+def test_the_controller_refuses_absurd_states_and_reset_forgets_the_stream(graph, peer):
+    controller = graph.start('controller')
+    commands = peer.collect(Float64MultiArray, '/effort_controller/commands')
+    pub = peer.node.create_publisher(JointState, '/joint_states', 10)
+    assert peer.wait_until(lambda: pub.get_subscription_count() > 0)
+    peer.spin_for(0.5)
+    now = _now_ns()
+    rogue = [_state(now, q1=1e308),  # finite, so the contract alone let it through
+             _state(now + 1, dq0=1e6),
+             _state(now + 3600 * 10**9)]  # one hour ahead
+    for msg in [_state(now - 10**6)] + rogue + [_state(now + 10**6)]:
+        pub.publish(msg)
+        peer.spin_for(0.05)
+    assert peer.wait_until(lambda: len(commands) >= 2, 5.0)
+    peer.spin_for(0.3)
+    assert len(commands) == 2  # the first and the last: none of the rogue ones
+    assert all(math.isfinite(c.data[0]) and abs(c.data[0]) < 5.0 for c in commands)
+    # A stamp older than the last one is refused until ~/reset forgets the stream.
+    pub.publish(_state(now - 5 * 10**8))
+    peer.spin_for(0.3)
+    assert len(commands) == 2
+    response = peer.call(Trigger, '/controller/reset', Trigger.Request())
+    assert response.success and 'stamp' in response.message
+    pub.publish(_state(now - 4 * 10**8))
+    assert peer.wait_until(lambda: len(commands) == 3, 5.0)
+    assert controller.poll() is None
+    log = controller.log()
+    for reason in ('not wrapped', 'arm rate', 'ahead of', 'not newer'):
+        assert reason in log, reason
+
+
+def _balanced_graph(graph, controller='dual_ann', **plant):
+    graph.start('controller', controller_type=controller)
+    graph.start('disturbance_injector', kind='none')
+    return graph.start('plant_simulator', wait_for_subscribers=2, **plant)
+
+
+def _upright_over(states, seconds):
+    """Return the largest |q1| (deg) of the plant's last ``seconds`` of ``states``."""
+    # The peer hears its own rogue states too; the plant's are wrapped.
+    tail = [s for s in states if abs(s.position[1]) <= math.pi][-int(seconds * 1000):]
+    return max(abs(math.degrees(s.position[1])) for s in tail)
+
+
+def test_one_rogue_state_and_an_absurd_disturbance_cannot_stop_the_loop(graph, peer):
+    """q1 = 1e308 and a stamp an hour ahead: balanced; 1e308 N m: clamped, the plant runs."""
+    states = peer.collect(JointState, '/joint_states')
+    diagnostics = peer.collect(DiagnosticArray, '/diagnostics')
+    plant = _balanced_graph(graph, duration_s=0.0)
+    assert peer.wait_until(lambda: len(states) > 2000, 30.0)
+    rogue = peer.node.create_publisher(JointState, '/joint_states', 10)
+    assert peer.wait_until(lambda: rogue.get_subscription_count() >= 2, 10.0)
+    rogue.publish(_state(_now_ns(), q1=1e308))
+    rogue.publish(_state(_now_ns() + 3600 * 10**9))
+    peer.spin_for(3.0)
+    assert _upright_over(states, 1.0) < 3.0
+    # Both nodes saw the second publisher of /joint_states and said so on /diagnostics.
+    assert peer.wait_until(lambda: any(
+        status.level == status.ERROR and 'joint_states' in status.message
+        for array in diagnostics for status in array.status
+        if status.name == 'controller: states'), 5.0)
+    assert any(status.level == status.ERROR for array in diagnostics for status in array.status
+               if status.name == 'plant_simulator: states')
+    peer.node.destroy_publisher(rogue)
+    # The pendulum's own physics decide the rest: 50 N m for 1 ms topples it, but the plant
+    # runs on with finite states.
+    disturbance = peer.node.create_publisher(JointState, '/disturbance', 10)
+    assert peer.wait_until(lambda: disturbance.get_subscription_count() >= 1, 10.0)
+    pulse = JointState(name=['pendulum_joint'], effort=[1e308])
+    pulse.header.stamp = _stamp_ns(_now_ns() + 10**8)
+    off = JointState(name=['pendulum_joint'], effort=[0.0])
+    off.header.stamp = _stamp_ns(_now_ns() + 10**8 + 10**6)
+    disturbance.publish(pulse)
+    disturbance.publish(off)
+    count = len(states)
+    peer.spin_for(1.5)
+    assert len(states) > count + 1000
+    assert all(math.isfinite(v) for s in states for v in (*s.position, *s.velocity))
+    assert plant.poll() is None
+    graph.stop()
+    controller_log = '\n'.join(p.log() for p in graph.processes if 'controller' in p.log_path)
+    assert 'not wrapped' in controller_log and 'ahead of' in controller_log
+    assert 'publishers on /joint_states' in controller_log
+    assert 'clamped' in plant.log() and 'other publisher' in plant.log()
+
+
+_FLOOD = '''
+import sys, time, rclpy
+from std_msgs.msg import Float64MultiArray
+from rclpy.qos import QoSProfile
+rclpy.init()
+node = rclpy.create_node('rogue_flood')
+pub = node.create_publisher(Float64MultiArray, '/effort_controller/commands', QoSProfile(depth=1))
+deadline = time.monotonic() + 30.0
+while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+    time.sleep(0.01)
+msg, sent = Float64MultiArray(data=[float('nan')]), 0
+start = time.monotonic()
+end = start + float(sys.argv[1])
+while (now := time.monotonic()) < end:
+    target = int((now - start) * float(sys.argv[2]))
+    while sent < target:
+        pub.publish(msg)
+        sent += 1
+    time.sleep(0.0002)
+print(f'sent {sent} in {time.monotonic() - start:.3f} s', flush=True)
+'''
+
+
+def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer, tmp_path):
+    states = peer.collect(JointState, '/joint_states')
+    plant = _balanced_graph(graph, duration_s=0.0)
+    assert peer.wait_until(lambda: len(states) > 2000, 30.0)
+    script = tmp_path / 'flood.py'
+    script.write_text(_FLOOD)
+    flood = subprocess.run([sys.executable, str(script), '3.0', '10000'], env=graph.env,
+                           capture_output=True, text=True, timeout=60)
+    sent = int(flood.stdout.split()[1])
+    peer.spin_for(0.5)
+    assert sent > 20000, flood.stdout + flood.stderr  # at least 2/3 of 10 kHz for 3 s
+    assert _upright_over(states, 4.0) < 5.0
+    graph.stop()
+    log = plant.log()
+    assert 'command rejected' in log
+    # The watchdog never tripped: a valid command was fresh within 50 ms all along.
+    assert 'no fresh command' not in log
+
+
+def test_a_second_plant_and_a_second_controller_refuse_to_run(graph, peer):
+    states = peer.collect(JointState, '/joint_states')
+    first = _balanced_graph(graph, duration_s=0.0)
+    assert peer.wait_until(lambda: len(states) > 1000, 30.0)
+    second_plant = graph.start('plant_simulator', wait_for_subscribers=2)
+    second_controller = graph.start('controller')
+    for process in (second_plant, second_controller):
+        deadline = time.monotonic() + 30.0
+        while process.poll() is None and time.monotonic() < deadline:
+            peer.spin_for(0.1)
+        assert process.poll() == 1, process.log()
+        assert 'refusing to run two' in process.log()
+    assert first.poll() is None
+    assert _upright_over(states, 1.0) < 3.0
+
+
+def test_runtime_changes_that_would_break_the_loop_are_refused(graph, peer):
+    graph.start('controller')
+    graph.start('plant_simulator', wait_for_subscribers=0, wait_for_controller=False,
+                initial_positions_rad=[0.0, math.pi])
+    assert peer.wait_until(lambda: peer.node.count_publishers('/joint_states') > 0, 30.0)
+    peer.spin_for(0.5)
+    refused = _set(peer, 'plant_simulator', 'use_sim_time', True)
+    assert not refused.successful and 'use_sim_time' in refused.reason
+    for name, value in (('dual_ann.f_w', math.inf), ('dual_ann.kv', 1e300),
+                        ('max_torque_nm', 1e5), ('dual_ann.arm_setpoint', -math.inf)):
+        result = _set(peer, 'controller', name, value)
+        assert not result.successful, name
+    assert _set(peer, 'controller', 'dual_ann.f_w', 120.0).successful
+
+
+@pytest.mark.parametrize('name, params, words', [
+    ('plant_simulator', {'rate_hz': 1.0}, 'diverges'),
+    ('plant_simulator', {'initial_positions_rad': [0.0, math.nan]}, 'finite'),
+    ('plant_simulator', {'initial_positions_rad': [0.0, 1e308]}, 'outside'),
+    ('plant_simulator', {'initial_velocities_radps': [math.inf, 0.0]}, 'finite'),
+    ('controller', {'dual_ann.kv': math.inf}, 'finite'),
+    ('controller', {'dual_ann.e1_delay_s': 1e6}, 'outside'),
+    ('disturbance_injector', {'kind': 'noise', 'hold_s': 1e-6}, 'hold_s'),
+    ('disturbance_injector', {'kind': 'periodic', 'period_s': 2e-6, 'duration_s': 1e-6},
+     'period_s'),
+    ('recorder', {'chunk_size_kib': 0}, 'chunk_size_kib'),
+])
+def test_absurd_start_parameters_are_refused_in_one_line(graph, tmp_path, name, params, words):
+    if name == 'recorder':
+        params = {**params, 'output': str(tmp_path / 'bag')}
+    process = graph.start(name, **params)
+    deadline = time.monotonic() + 30.0
+    while process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert process.poll() == 2
+    lines = [line for line in process.log().splitlines() if line.strip()]
+    assert lines[-1].startswith('[ERROR] invalid parameters') and words in lines[-1], lines
+    assert not os.path.exists(tmp_path / 'bag')  # a refused recorder leaves nothing behind
+
+
+def test_a_recorder_refuses_an_existing_bag_in_one_line(graph, tmp_path):
+    (tmp_path / 'bag').mkdir()
+    process = graph.start('recorder', output=str(tmp_path / 'bag'))
+    assert process.popen.wait(timeout=30) == 2
+    assert 'exists already' in process.log().splitlines()[-1]
+
+
+def test_an_unavailable_lifecycle_transition_is_refused_and_the_driver_runs_on(graph, peer):
+    driver = graph.start('hardware_driver', port='/dev/furuta_no_such_port')
+    assert peer.wait_until(
+        lambda: peer.node.count_publishers('/joint_states') > 0 or driver.poll() is not None,
+        30.0)
+    for transition_id in (3, 4):  # activate and deactivate, while unconfigured
+        request = ChangeState.Request()
+        request.transition.id = transition_id
+        response = peer.call(ChangeState, '/hardware_driver/change_state', request)
+        assert response is not None and not response.success
+    request = ChangeState.Request()
+    request.transition.label = 'configure'
+    response = peer.call(ChangeState, '/hardware_driver/change_state', request)
+    assert not response.success  # the port does not exist: a failed configure, no crash
+    peer.spin_for(0.5)
+    assert driver.poll() is None
+    log = driver.log()
+    assert 'refused: not available in state unconfigured' in log
+    assert 'FATAL' not in log and 'Traceback' not in log
