@@ -156,7 +156,7 @@ def test_one_rogue_state_and_an_absurd_disturbance_cannot_stop_the_loop(graph, p
     assert 'clamped' in plant.log() and 'other publisher' in plant.log()
 
 
-_FLOOD = '''
+_FLOOD = """
 import sys, time, rclpy
 from std_msgs.msg import Float64MultiArray
 from rclpy.qos import QoSProfile
@@ -176,7 +176,7 @@ while (now := time.monotonic()) < end:
         sent += 1
     time.sleep(0.0002)
 print(f'sent {sent} in {time.monotonic() - start:.3f} s', flush=True)
-'''
+"""
 
 
 def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer, tmp_path):
