@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 ROS2TOOLS ?= $(wildcard ../shared/ros2tools/install.sh)
 ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
-.PHONY: demo test bench bench-graph bench-bag bench-batch lint clean
+.PHONY: demo test bench bench-graph bench-bag bench-batch bench-flood lint clean
 
 $(STAMP): requirements.txt requirements-test.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -41,6 +41,9 @@ bench-bag: $(STAMP)
 
 bench-batch: $(STAMP)
 	$(PY) bench/bench_batch.py
+
+bench-flood: $(STAMP)
+	$(PY) bench/bench_flood.py
 
 lint: $(STAMP)
 	$(PY) -m pytest -q test/test_lint.py

@@ -47,13 +47,17 @@ class SolePublisher:
             others = []
         if others != self.others:
             if others:
-                self.node.get_logger().error(
-                    f'{len(others)} publishers on {self.topic} ({", ".join(others)}): '
-                    f'{"one is" if self.allowed else "this node must be"} the only one')
+                self.node.get_logger().error(f'{self._describe(others)} on {self.topic} '
+                                             f'({", ".join(others)})')
             else:
                 self.node.get_logger().info(f'one publisher on {self.topic} again')
             self.others = others
         return others
+
+    def _describe(self, others):
+        if self.own:
+            return f'{len(others)} other publisher(s), where this node must be the only one,'
+        return f'{len(others)} publishers, where there must be one,'
 
     def refuse_if_taken(self, what):
         """Raise PeerConflict if another node already publishes on the topic."""
@@ -67,7 +71,7 @@ class SolePublisher:
         status = DiagnosticStatus(name=name, hardware_id=self.topic)
         if self.others:
             status.level = DiagnosticStatus.ERROR
-            status.message = f'{len(self.others)} other publisher(s) on {self.topic}'
+            status.message = f'{self._describe(self.others)} on {self.topic}'
         else:
             status.level = DiagnosticStatus.OK
             status.message = f'sole publisher on {self.topic}'

@@ -134,8 +134,9 @@ class PlantSimulator(Node):
         self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
                           if self.publish_clock else None)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
-        self.command_sub = self.create_subscription(Float64MultiArray, COMMAND_TOPIC,
-                                                    self._on_command, qos.COMMAND_PLANT)
+        self.command_sub = self.create_subscription(
+            Float64MultiArray, COMMAND_TOPIC, self._on_command,
+            qos.keep_last(require_int(values, 'command_queue_depth', 1, 10000)))
         self.create_subscription(JointState, DISTURBANCE_TOPIC, self._on_disturbance,
                                  qos.DISTURBANCE_PLANT)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -174,6 +175,9 @@ class PlantSimulator(Node):
         add('command_timeout_s', 0.05,
             'watchdog: zero torque when no command is fresher than this; in lockstep, how long '
             'to wait for the command of a state (wall time)')
+        add('command_queue_depth', qos.COMMAND_PLANT.depth,
+            'depth of the command reader; 1: the newest command wins (docs/robustness.md, '
+            'bench/bench_flood.py)')
         add('duration_s', 0.0, 'stop after this much plant time; 0 runs until shut down')
         add('peer_timeout_s', 30.0, 'wait at most this long for the peers before starting')
         add('wait_for_controller', True,

@@ -25,19 +25,24 @@ def keep_last(depth, reliability=_RELIABLE, durability=_VOLATILE):
 # the 1 kHz loop as KEEP_ALL would.
 STATE_PUBLISHER = keep_last(2000)
 
-# The controller's subscription to /joint_states, and the plant's to the command: RELIABLE
-# (lockstep needs every state and every answer), and deep enough that a flood cannot push the
-# valid stream out. A reader's history is one queue for all writers, and a message does not say
-# which writer sent it, so with depth 1 a rogue publisher at 10 kHz overwrote the controller's
-# commands before the plant took them (1.4 s of zero torque). Each node takes every message in
-# its queue at each spin and the newest valid one wins (zero-order hold), so a deep queue costs
-# nothing when there is no flood; 100 holds 10 ms of a 10 kHz flood (docs/robustness.md).
-STATE_CONTROL = keep_last(100)
+# The controller's subscription to /joint_states. RELIABLE (lockstep needs every state), depth
+# 1: a state that waits behind a newer one is stale for control, so the newest wins. With depth
+# 100 the controller answered every state of a backlog in turn after a stall of the machine,
+# each answer older than the plant's state: the dual ANN, at its delay margin on this machine,
+# fell in 2 of 4 realtime runs (0 of 3 with depth 1).
+STATE_CONTROL = keep_last(1)
 
-# /effort_controller/commands. RELIABLE, deep like the state stream, so the recorder sees
-# every command.
+# /effort_controller/commands. RELIABLE, deep for the same reason as the states, so the
+# recorder sees every command.
 COMMAND_PUBLISHER = keep_last(2000)
-COMMAND_PLANT = keep_last(100)
+# The plant's reader: depth 1, the newest command wins (zero-order hold). A reader's history is
+# one queue for all writers, and a message does not say which writer sent it (rclpy 7.1's
+# MessageInfo has no publisher gid), so a rogue flood competes with the controller here. Measured
+# with bench/bench_flood.py (NaN commands at 10 kHz for 3 s, docs/robustness.md): depth 1 and 10
+# balanced in every run, depth 100 fell in 2 of 3, because a full deep queue makes every valid
+# command wait behind a backlog of rogue ones (a delay the dual ANN does not tolerate). The
+# plant's parameter command_queue_depth sets it.
+COMMAND_PLANT = keep_last(1)
 
 # /disturbance: events published ahead of their time. The injector's writer is RELIABLE and
 # TRANSIENT_LOCAL with a deep history, so a TRANSIENT_LOCAL reader that joins late (a recorder

@@ -1,0 +1,122 @@
+"""
+A rogue flood against the plant's command reader, at two depths, in one run.
+
+For each depth of the plant's command reader (``command_queue_depth``: 1, the default, 10
+and 100): controller (dual_ann), injector (none) and plant in realtime balance from 30 deg; after
+3 s, ``bench/rogue_flood.py`` (another process) publishes NaN commands at 10 kHz for 3 s. It
+prints, per depth: the seconds of zero torque the plant's watchdog applied during the flood
+(from its log), the largest |q1| from the flood's start to 1 s after its end, and the plant's
+served fraction. The depth's effect is the comparison of the rows: the machine, and the
+CPU the flood takes from the graph, are the same for all.
+
+Run: ``make bench-flood`` (``.venv/bin/python bench/bench_flood.py [DEPTH...]``, default
+1 10 100).
+"""
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, Process
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+def zero_torque_s(log, start, end):
+    """Return the seconds of zero torque the watchdog logged between start and end (wall)."""
+    total, since = 0.0, None
+    for line in log.splitlines():
+        match = re.match(r'\[\w+\] \[([\d.]+)\]', line)
+        if match is None:
+            continue
+        stamp = float(match.group(1))
+        if 'no fresh command' in line:
+            since = stamp
+        elif 'commands resumed' in line and since is not None:
+            total += max(0.0, min(stamp, end) - max(since, start))
+            since = None
+    return total
+
+
+def one_depth(depth, log_dir):
+    """Run the flood against one reader depth; return its row."""
+    with DomainLease() as lease:
+        env = graph_environment(lease.domain_id)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=lease.domain_id)
+        node = rclpy.create_node('bench_flood', context=context)
+        states = []
+        node.create_subscription(JointState, '/joint_states', states.append, LOSSLESS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+
+        def spin(seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.01)
+        processes = [Process(NodeSpec('controller', (), {}), env, log_dir),
+                     Process(NodeSpec('disturbance_injector', (), {'kind': 'none'}), env,
+                             log_dir)]
+        spin(1.0)
+        plant = Process(NodeSpec('plant_simulator', (), {
+            'wait_for_subscribers': 3, 'command_queue_depth': depth}), env, log_dir)
+        processes.append(plant)
+        while len(states) < 3000:
+            spin(0.05)
+        start = time.time()
+        flood = subprocess.Popen([sys.executable, os.path.join(HERE, 'rogue_flood.py'), '3.0',
+                                  '10000'], env=env, stdout=subprocess.PIPE, text=True)
+        first = len(states)
+        while flood.poll() is None:
+            spin(0.05)
+        end = time.time()
+        spin(1.0)
+        sent = int(flood.stdout.read().split()[1])
+        for process in reversed(processes):
+            process.stop()
+        log = plant.log()
+        served = re.findall(r'served_fraction=([\d.]+)', log)
+        row = {'depth': depth, 'flood_sent': sent,
+               'zero_torque_s': zero_torque_s(log, start, end),
+               'max_q1_deg': max(abs(math.degrees(s.position[1])) for s in states[first:]),
+               'served_fraction': float(served[-1]) if served else None}
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return row
+
+
+def main():
+    """Run both depths and print the table."""
+    log_dir = tempfile.mkdtemp(prefix='bench_flood_')
+    rows = []
+    for depth in [int(arg) for arg in sys.argv[1:]] or (1, 10, 100):
+        os.makedirs(os.path.join(log_dir, str(depth)))
+        rows.append(one_depth(depth, os.path.join(log_dir, str(depth))))
+    print('depth  flood sent  zero torque (s)  max |q1| (deg)  served fraction')
+    for row in rows:
+        print(f'{row["depth"]:>5}  {row["flood_sent"]:>10}  {row["zero_torque_s"]:>15.3f}  '
+              f'{row["max_q1_deg"]:>14.2f}  {row["served_fraction"]:>15.3f}')
+    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=HERE,
+                            capture_output=True, text=True).stdout.strip()
+    out = os.path.join(HERE, 'results', 'flood.json')
+    with open(out, 'w', encoding='utf-8') as handle:
+        json.dump({'command': 'make bench-flood', 'date': time.strftime('%Y-%m-%d'),
+                   'commit': commit, 'rows': rows}, handle, indent=1)
+    print(f'wrote {out}')
+
+
+if __name__ == '__main__':
+    main()
