@@ -79,7 +79,20 @@ NODE_CLASSES = {
     'recorder': ('recorder', 'Recorder', ('output:={tmp}/bag',)),
     'fake_device': ('fake_device', 'FakeDevice', ('port:={tmp}/tty',)),
     'hardware_driver': ('hardware_driver', 'HardwareDriver', ('port:={tmp}/none',)),
+    'replayer': ('replayer', 'Replayer', ('bag:={tmp}/replayed',)),
 }
+
+
+def _prepare(name, tmp_path):
+    """Create what a node needs to start: the replayer a bag of one state."""
+    if name == 'replayer' and not (tmp_path / 'replayed').exists():
+        from furuta_ros.bag.writer import BagWriter
+        from rclpy.serialization import serialize_message
+        from sensor_msgs.msg import JointState
+        writer = BagWriter(str(tmp_path / 'replayed'))
+        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        writer.write('/joint_states', serialize_message(JointState()), 1)
+        writer.close()
 
 
 @pytest.mark.parametrize('name', sorted(NODE_CLASSES))
@@ -87,6 +100,7 @@ def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path):
     """compose.MODEL_PARAMETERS is checked against the nodes themselves, not kept by hand."""
     module_name, class_name, params = NODE_CLASSES[name]
     node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
+    _prepare(name, tmp_path)
     args = ['--ros-args'] + [item for p in params for item in ('-p', p.format(tmp=tmp_path))]
     rclpy.init(args=args, domain_id=99)  # the node classes take the default context
     try:
@@ -115,3 +129,53 @@ def test_remaps_reach_the_command_line(tmp_path):
     assert args[-2:] == ['-r', '/joint_states:=/robot/joint_states']
     assert all('-r' not in spec.ros_arguments(str(tmp_path)) for spec in nodes
                if spec.name != 'controller')
+
+
+def _build(node_class, params):
+    """Build a node class with ``name:=value`` parameters; return the error it raised."""
+    from rclpy.exceptions import ParameterException
+    args = ['--ros-args'] + [item for p in params for item in ('-p', p)]
+    rclpy.init(args=args, domain_id=99)
+    try:
+        node = node_class()
+        declared = dict(node._parameters)
+        close = getattr(node, 'close', None)
+        if close is not None:
+            close()
+        node.destroy_node()
+        return declared
+    except (ParameterError, ParameterException) as error:
+        return error
+    finally:
+        rclpy.try_shutdown()
+
+
+def _absurd(parameter):
+    kind = parameter.type_
+    if kind == parameter.Type.DOUBLE:
+        return '1e300'
+    if kind == parameter.Type.INTEGER:
+        return str(2 ** 62)
+    if kind == parameter.Type.DOUBLE_ARRAY:
+        return '[' + ','.join(['1e300'] * len(parameter.value)) + ']'
+    return None
+
+
+@pytest.mark.parametrize('name', sorted(NODE_CLASSES))
+def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path):
+    """1e300 (2**62 for an integer) in any one numeric parameter: refused at start-up."""
+    module_name, class_name, params = NODE_CLASSES[name]
+    node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
+    base = [p.format(tmp=tmp_path) for p in params]
+    _prepare(name, tmp_path)
+    declared = _build(node_class, base)
+    assert isinstance(declared, dict), declared
+    accepted = []
+    for index, (parameter_name, parameter) in enumerate(sorted(declared.items())):
+        value = _absurd(parameter)
+        if value is None or parameter_name == 'use_sim_time':
+            continue
+        own = [p.replace('/bag', f'/bag{index}') for p in base]  # a new recorder output
+        if not isinstance(_build(node_class, own + [f'{parameter_name}:={value}']), Exception):
+            accepted.append(parameter_name)
+    assert accepted == [], f'{name} accepted absurd values of {accepted}'

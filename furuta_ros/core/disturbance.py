@@ -93,26 +93,26 @@ def iter_events_from_parameters(values, horizon_s):
     ``std_nm``, ``hold_s``, ``seed`` (noise); ``horizon_s`` ends the periodic and noise ones.
     Every value is checked first (ParameterError), so a mistake shows before any event.
     """
+    # Every value is checked, the other kinds' too: one set and never used is a mistake.
     kind = require_choice(values, 'kind', KINDS, 'pulse')
-    if kind == 'none':
-        return iter(())
     joint = JOINT_NAMES.index(require_choice(values, 'joint', JOINT_NAMES, 'pendulum_joint'))
     start = require_float(values, 'start_s', 0.0, MAX_TIME_S, default=5.0)
     horizon_s = require_float({'horizon_s': horizon_s}, 'horizon_s', 0.0, MAX_TIME_S)
-    if kind == 'noise':
-        return noise(start, horizon_s,
-                     require_float(values, 'hold_s', MIN_HOLD_S, MAX_TIME_S, default=0.01),
-                     require_float(values, 'std_nm', 0.0, TORQUE_MAX_NM, default=0.05),
-                     require_int(values, 'seed', 0, 2 ** 31 - 1, 0), joint)
+    hold = require_float(values, 'hold_s', MIN_HOLD_S, MAX_TIME_S, default=0.01)
+    std = require_float(values, 'std_nm', 0.0, TORQUE_MAX_NM, default=0.05)
+    seed = require_int(values, 'seed', 0, 2 ** 31 - 1, 0)
     torque = require_float(values, 'torque_nm', -TORQUE_MAX_NM, TORQUE_MAX_NM, default=0.5)
+    duration = require_float(values, 'duration_s', 0.0, MAX_TIME_S, default=0.1)
+    period = require_float(values, 'period_s', MIN_HOLD_S, MAX_TIME_S, default=1.0)
+    if kind == 'none':
+        return iter(())
+    if kind == 'noise':
+        return noise(start, horizon_s, hold, std, seed, joint)
     if kind == 'step':
         return iter(step(start, torque, joint))
-    duration = require_float(values, 'duration_s', 0.0, MAX_TIME_S, default=0.1)
     if kind == 'pulse':
         return iter(pulse(start, duration, torque, joint))
-    return periodic(start, require_float(values, 'period_s', MIN_HOLD_S, MAX_TIME_S,
-                                         default=1.0),
-                    duration, torque, horizon_s, joint)
+    return periodic(start, period, duration, torque, horizon_s, joint)
 
 
 def events_from_parameters(values, horizon_s):

@@ -16,6 +16,11 @@ from dataclasses import dataclass
 
 from .params import load_parameters, require_float, section
 
+# The largest value of each motor parameter (docs/robustness.md): a bench supply, a winding, a
+# gearbox and motor constants far beyond any motor that turns a pendulum's arm.
+_HIGHEST = {'supply_v': 1e3, 'resistance_ohm': 1e6, 'gear_ratio': 1e4,
+            'torque_constant_nm_per_a': 100.0, 'back_emf_constant_vs_per_rad': 100.0}
+
 
 @dataclass(frozen=True)
 class MotorParams:
@@ -32,7 +37,8 @@ class MotorParams:
         """Build from the ``motor.*`` parameters (defaults for those absent)."""
         values = section(params, 'motor')
         defaults = cls()
-        return cls(**{name: require_float(values, name, 1e-9, default=getattr(defaults, name))
+        return cls(**{name: require_float(values, name, 1e-9, _HIGHEST[name],
+                                          default=getattr(defaults, name))
                       for name in cls.__dataclass_fields__})
 
     @property

@@ -56,17 +56,25 @@ class FrictionParams:
 
     @classmethod
     def from_parameters(cls, params):
-        """Build from the ``friction.*`` parameters; return None when friction is disabled."""
+        """
+        Build from the ``friction.*`` parameters; return None when friction is disabled.
+
+        The values are checked even then: a parameter a node declares has a finite range
+        whether it is used or not (docs/robustness.md). 1e3 N*m (and N*m*s/rad, rad/s) is far
+        above every friction of a bench-top pendulum (config/friction_adams.yaml: 1e-2).
+        """
         values = section(params, 'friction')
-        if not values.get('enabled', False):
-            return None
         friction = cls(
-            viscous_nms_per_rad=require_pair(values, 'viscous_nms_per_rad', 0.0),
-            coulomb_static_nm=require_pair(values, 'coulomb_static_nm', 0.0),
-            coulomb_dynamic_nm=require_pair(values, 'coulomb_dynamic_nm', 0.0),
-            stiction_velocity_radps=require_pair(values, 'stiction_velocity_radps', 1e-9),
+            viscous_nms_per_rad=require_pair(values, 'viscous_nms_per_rad', 0.0, 1e3,
+                                             default=cls.viscous_nms_per_rad),
+            coulomb_static_nm=require_pair(values, 'coulomb_static_nm', 0.0, 1e3,
+                                           default=cls.coulomb_static_nm),
+            coulomb_dynamic_nm=require_pair(values, 'coulomb_dynamic_nm', 0.0, 1e3,
+                                            default=cls.coulomb_dynamic_nm),
+            stiction_velocity_radps=require_pair(values, 'stiction_velocity_radps', 1e-9, 1e3,
+                                                 default=cls.stiction_velocity_radps),
         )
-        return friction
+        return friction if values.get('enabled', False) else None
 
 
 @dataclass(frozen=True)
@@ -119,15 +127,18 @@ class PlantParams:
     def from_parameters(cls, params):
         """Build from a flat parameter dict holding ``plant.*`` (and optional ``friction.*``)."""
         values = section(params, 'plant')
+        # Finite ranges (docs/robustness.md): 1e3 kg, 100 m, 1e3 kg m^2 and 100 m/s^2 are
+        # orders of magnitude above any Furuta pendulum (the paper's: 1.2 kg, 0.5 m).
         return cls(
             reading=str(values.get('reading', 'custom')),
-            arm_mass_kg=require_float(values, 'arm_mass_kg', 0.0),
-            arm_length_m=require_float(values, 'arm_length_m', 0.0, inclusive=False),
-            arm_inertia_kgm2=require_float(values, 'arm_inertia_kgm2', 0.0),
-            pendulum_mass_kg=require_float(values, 'pendulum_mass_kg', 0.0, inclusive=False),
-            pendulum_com_m=require_float(values, 'pendulum_com_m', 0.0, inclusive=False),
-            pendulum_inertia_kgm2=require_float(values, 'pendulum_inertia_kgm2', 0.0),
-            gravity_mps2=require_float(values, 'gravity_mps2', 0.0, default=9.81,
+            arm_mass_kg=require_float(values, 'arm_mass_kg', 0.0, 1e3),
+            arm_length_m=require_float(values, 'arm_length_m', 0.0, 100.0, inclusive=False),
+            arm_inertia_kgm2=require_float(values, 'arm_inertia_kgm2', 0.0, 1e3),
+            pendulum_mass_kg=require_float(values, 'pendulum_mass_kg', 0.0, 1e3,
+                                           inclusive=False),
+            pendulum_com_m=require_float(values, 'pendulum_com_m', 0.0, 100.0, inclusive=False),
+            pendulum_inertia_kgm2=require_float(values, 'pendulum_inertia_kgm2', 0.0, 1e3),
+            gravity_mps2=require_float(values, 'gravity_mps2', 0.0, 100.0, default=9.81,
                                        inclusive=False),
             friction=FrictionParams.from_parameters(params),
         )

@@ -23,6 +23,14 @@ from ..core.contract import wrap_angle
 from ..core.params import ParameterError, require_float
 
 
+# The largest value of each limit (docs/robustness.md): a torque limit no larger than the
+# controller's largest, times within a minute, angles and rates a double and the 1 kHz stream
+# carry (core.plausibility).
+_HIGHEST = {'max_torque_nm': 1e4, 'command_timeout_s': 60.0, 'arm_soft_limit_rad': 1e6,
+            'revolution_limit': 1e5, 'max_arm_velocity_radps': 1e4,
+            'max_pendulum_velocity_radps': 1e4, 'stale_encoder_s': 60.0, 'stale_torque_nm': 1e4}
+
+
 @dataclass(frozen=True)
 class DriverLimits:
     """The supervisor's limits and the device's angle conventions (hardware_driver.yaml)."""
@@ -41,7 +49,7 @@ class DriverLimits:
 
     @classmethod
     def from_parameters(cls, values):
-        """Build from a flat parameter dict; every limit must be positive, signs +-1."""
+        """Build from a flat parameter dict; every limit positive and finite, signs +-1."""
         defaults = cls()
         kwargs = {}
         for field in fields(cls):
@@ -51,10 +59,11 @@ class DriverLimits:
                 if value not in (-1.0, 1.0):
                     raise ParameterError(f'{name} must be 1 or -1, got {value}')
             elif name == 'pendulum_offset_rad':
-                value = require_float(values, name, default=getattr(defaults, name))
+                value = require_float(values, name, -2.0 * math.pi, 2.0 * math.pi,
+                                      default=getattr(defaults, name))
             else:
-                value = require_float(values, name, 0.0, default=getattr(defaults, name),
-                                      inclusive=False)
+                value = require_float(values, name, 0.0, _HIGHEST[name],
+                                      default=getattr(defaults, name), inclusive=False)
             kwargs[name] = value
         return cls(**kwargs)
 

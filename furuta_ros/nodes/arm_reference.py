@@ -22,6 +22,8 @@ from . import qos
 from .plant_simulator import stamp_from_ns, STATE_TOPIC
 from .runtime import declare, parameter_values, PlantTimeOrigin, reject_undeclared, run_node
 from ..core.contract import JOINT_NAMES
+from ..core.controllers import ARM_ANGLE_MAX_RAD
+from ..core.disturbance import MAX_TIME_S
 from ..core.params import ParameterError, require_choice, require_float
 from ..core.simulate import ArmReference
 
@@ -49,21 +51,25 @@ class ArmReferenceNode(Node):
         reject_undeclared(self)
         values = parameter_values(self, names)
         self.kind = require_choice(values, 'kind', KINDS)
+        # Finite ranges (docs/robustness.md): the plausible arm angle, a frequency the 1 kHz
+        # loop can follow, and the same times as the disturbance injector's.
+        amplitude = require_float(values, 'amplitude_rad', -ARM_ANGLE_MAX_RAD, ARM_ANGLE_MAX_RAD)
         try:
             self.reference = ArmReference(
                 'step' if self.kind == 'none' else self.kind,
-                0.0 if self.kind == 'none' else require_float(values, 'amplitude_rad'),
-                require_float(values, 'frequency_hz', 0.0),
-                require_float(values, 'start_s', 0.0))
+                0.0 if self.kind == 'none' else amplitude,
+                require_float(values, 'frequency_hz', 0.0, 100.0),
+                require_float(values, 'start_s', 0.0, MAX_TIME_S))
         except ValueError as error:
             raise ParameterError(str(error)) from error
         self.period_ns = int(round(1e9 / require_float(values, 'rate_hz', 1.0, 1e5)))
-        self.horizon_ns = int(1e9 * require_float(values, 'horizon_s', 0.0))
-        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0))
+        self.horizon_ns = int(1e9 * require_float(values, 'horizon_s', 0.0, MAX_TIME_S))
+        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0, 60.0))
         self._k = 0
         self.origin = PlantTimeOrigin(self, STATE_TOPIC, qos.STATE_PEEK)
         self.pub = self.create_publisher(JointState, REFERENCE_TOPIC, qos.REFERENCE)
-        self.create_timer(require_float(values, 'publish_period_s', 1e-3), self._publish_due)
+        self.create_timer(require_float(values, 'publish_period_s', 1e-3, 10.0),
+                          self._publish_due)
         self._message = JointState(name=[JOINT_NAMES[0]])
         self.get_logger().info(f'{self.kind} arm reference, {1e9 / self.period_ns:g} samples/s, '
                                f'{self.lookahead_ns * 1e-9:g} s ahead')

@@ -86,6 +86,10 @@ class ControllerNode(Node):
         self._stamps = StampGate(require_float(values, 'plausible.stamp_ahead_s', 0.0, 60.0),
                                  require_int(values, 'plausible.restart_after', 1, 100000))
         plant = PlantParams.from_parameters(values)
+        # Every declared gain is checked, the other laws' too: a value set now and never used
+        # is a mistake all the same (docs/robustness.md).
+        for name, spec in self._specs.items():
+            _checked(name, spec, values[name])
         self.controller = make_controller(self.controller_type, values, 1.0 / rate, plant)
         self.mode = require_choice(values, 'mode', MODES)
         if self.mode == 'swingup':
@@ -304,14 +308,15 @@ class ControllerNode(Node):
                 updates.append(('max_torque_nm', value))
                 continue
             spec = self._specs.get(name)
-            prefixes = (self._prefix + '.',) + (('swingup.',) if self.mode == 'swingup' else ())
-            if spec is None or not name.startswith(prefixes):
-                continue  # another controller type's gain: accepted, unused
+            if spec is None:
+                continue
             try:
-                spec_value(spec, value)
+                _checked(name, spec, value)  # the check of start-up, for every law's gains
             except ParameterError as error:
                 return SetParametersResult(successful=False, reason=str(error))
-            updates.append((spec.kwarg, value))
+            prefixes = (self._prefix + '.',) + (('swingup.',) if self.mode == 'swingup' else ())
+            if name.startswith(prefixes):
+                updates.append((spec.kwarg, value))  # another law's: checked, unused
         for kwarg, value in updates:
             if kwarg == 'max_torque_nm':
                 self.controller.max_torque_nm = float(value)
@@ -321,6 +326,14 @@ class ControllerNode(Node):
                 self.controller.set_gain(kwarg, value)
             self.get_logger().info(f'{kwarg} set to {value}')
         return SetParametersResult(successful=True)
+
+
+def _checked(name, spec, value):
+    """Return ``value`` checked by ``spec``; the error names the parameter in full."""
+    try:
+        return spec_value(spec, value)
+    except ParameterError as error:
+        raise ParameterError(f'{name}: {error}') from None
 
 
 def main(args=None):

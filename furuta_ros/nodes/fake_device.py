@@ -38,9 +38,10 @@ from std_srvs.srv import Trigger
 from . import qos
 from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from ..core.contract import JOINT_NAMES
+from ..core.controllers import ARM_ANGLE_MAX_RAD
 from ..core.motor import MotorParams
 from ..core.params import (load_parameters, ParameterError, require_choice, require_float,
-                           require_int)
+                           require_int, require_pair)
 from ..core.plant import DEFAULT_PLANT_FILE, PlantParams
 from ..hardware import protocol
 from ..hardware.emulator import DeviceClock, FirmwareEmulator, PENDULUM_ZEROS
@@ -68,16 +69,17 @@ class FakeDevice(Node):
                   if name.startswith(('plant.', 'friction.', 'motor.'))}
         plant = PlantParams.from_parameters(params)
         motor = MotorParams.from_parameters(params)
-        state = tuple(values['initial_positions_rad']) + tuple(values['initial_velocities_radps'])
-        if len(state) != 4 or not all(math.isfinite(v) for v in state):
-            raise ParameterError('initial_positions_rad and initial_velocities_radps: 2 finite '
-                                 'values each')
-        self.disconnect_s = require_float(values, 'disconnect_s', 0.0, inclusive=False)
-        self.fault_count = values['fault_count']
-        self.truth_period_s = require_float(values, 'truth_period_s', 0.0)
+        # The bounds of the simulator's start and of every time (docs/robustness.md).
+        state = (require_pair(values, 'initial_positions_rad', -ARM_ANGLE_MAX_RAD,
+                              ARM_ANGLE_MAX_RAD)
+                 + require_pair(values, 'initial_velocities_radps', -100.0, 100.0))
+        self.disconnect_s = require_float(values, 'disconnect_s', 1e-3, 60.0)
+        self.fault_count = require_int(values, 'fault_count', 1, 10 ** 6)
+        self.truth_period_s = require_float(values, 'truth_period_s', 0.0, 10.0)
+        require_int(values, 'seed', 0, 2 ** 31 - 1)
         self._pin(require_int(values, 'cpu_affinity', -1, os.cpu_count() - 1))
         self._next_truth_s = 0.0
-        self.clock = DeviceClock(require_float(values, 'max_step_s', 0.0), time.monotonic())
+        self.clock = DeviceClock(require_float(values, 'max_step_s', 0.0, 1.0), time.monotonic())
         self.device = FirmwareEmulator(plant, motor, state, now_s=0.0,
                                        pendulum_zero=values['pendulum_zero'],
                                        substep_s=require_float(values, 'substep_s', 1e-6, 0.01),
@@ -161,9 +163,10 @@ class FakeDevice(Node):
                                                reason=f'fault must be one of {FAULTS}')
                 self._start_fault(parameter.value)
             elif parameter.name == 'fault_count':
-                if not isinstance(parameter.value, int) or parameter.value < 1:
+                if not isinstance(parameter.value, int) or not 1 <= parameter.value <= 10 ** 6:
                     return SetParametersResult(successful=False,
-                                               reason='fault_count must be an integer >= 1')
+                                               reason='fault_count must be an integer in '
+                                                      '[1, 1000000]')
                 self.fault_count = parameter.value
         return SetParametersResult(successful=True)
 

@@ -36,12 +36,14 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import qos
+from .peers import SolePublisher
 from .plant_simulator import COMMAND_TOPIC, STATE_TOPIC
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
 from .runtime import ThrottledWarnings
 from ..core.contract import JOINT_NAMES
 from ..core.motor import MotorParams
 from ..core.params import load_parameters, ParameterError, require_float, require_int
+from ..core.params import require_pair
 from ..hardware.exchange import ExchangeProcess, ExchangeSettings
 from ..hardware.safety import DriverLimits
 
@@ -79,6 +81,7 @@ class HardwareDriver(LifecycleNode):
                                  qos.COMMAND_PLANT)
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self._sole_driver = SolePublisher(self, STATE_TOPIC)
         self.create_timer(self.settings.stats_period_s, self._publish_diagnostics)
         self._message = JointState(name=list(JOINT_NAMES))
         self.exchange = ExchangeProcess(self.settings, self._on_loop_message,
@@ -127,8 +130,8 @@ class HardwareDriver(LifecycleNode):
 
     @staticmethod
     def _settings(values):
-        backoff = values['reconnect_backoff_s']
-        if len(backoff) != 2 or not 0.0 < backoff[0] <= backoff[1]:
+        backoff = require_pair(values, 'reconnect_backoff_s', 1e-3, 60.0)
+        if not backoff[0] <= backoff[1]:
             raise ParameterError('reconnect_backoff_s must be [first, longest], 0 < first <= '
                                  'longest')
         return ExchangeSettings(
@@ -138,7 +141,7 @@ class HardwareDriver(LifecycleNode):
             link_timeout_s=require_float(values, 'link_timeout_s', 1e-3, 60.0),
             command_grace_s=require_float(values, 'command_grace_s', 0.0, 0.1),
             backoff_s=tuple(backoff),
-            stats_period_s=require_float(values, 'stats_period_s', 0.01),
+            stats_period_s=require_float(values, 'stats_period_s', 0.01, 3600.0),
             realtime_priority=require_int(values, 'realtime_priority', 0, 99),
             cpu_affinity=require_int(values, 'cpu_affinity', -1, os.cpu_count() - 1),
             limits=DriverLimits.from_parameters(values),
@@ -275,7 +278,9 @@ class HardwareDriver(LifecycleNode):
         values = {'state': self.lifecycle_state, 'faults': ','.join(sorted(faults)),
                   'warnings': ','.join(sorted(warnings)), **figures}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
+        self._sole_driver.check()
+        array = DiagnosticArray(
+            status=[status, self._sole_driver.status('hardware_driver: states')])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)
 

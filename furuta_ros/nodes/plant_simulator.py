@@ -110,7 +110,8 @@ class PlantSimulator(Node):
                                  require_int(values, 'substeps', 1, 1000),
                                  (positions[0], positions[1], velocities[0], velocities[1]))
         self.publish_clock = values['publish_clock'] or self.mode == 'lockstep'
-        self.motor = MotorParams.from_parameters(values) if values['motor.enabled'] else None
+        motor = MotorParams.from_parameters(values)  # checked even when off
+        self.motor = motor if values['motor.enabled'] else None
 
         self._command = 0.0
         self._command_seq = 0

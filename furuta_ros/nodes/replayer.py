@@ -24,7 +24,7 @@ from .recorder import message_class
 from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from .runtime import wait_for_acks
 from ..bag.reader import BagReader
-from ..core.params import ParameterError
+from ..core.params import ParameterError, require_float
 
 
 class Replayer(Node):
@@ -50,8 +50,11 @@ class Replayer(Node):
         values = parameter_values(self, names)
         if not values['bag']:
             raise ParameterError('replayer: parameter bag (a bag path) is required')
-        if not values['rate'] > 0.0:
-            raise ParameterError('replayer: rate must be > 0')
+        # Finite ranges, checked before the bag is read (docs/robustness.md).
+        require_float(values, 'rate', 1e-3, 1e3)
+        require_float(values, 'start_offset_s', 0.0, 1e7)
+        require_float(values, 'reply_timeout_s', 1e-3, 600.0)
+        require_float(values, 'wait_for_subscribers_s', 0.0, 3600.0)
         self.values = values
         self.remap = dict(entry.split('=', 1) for entry in values['remap'] if '=' in entry)
         self.messages = self._load(values)
