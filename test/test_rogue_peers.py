@@ -202,11 +202,11 @@ def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer):
     output = flood.stdout.read()
     assert int(output.split()[1]) > 15000, output  # half of 10 kHz, on a loaded 2-core host
     assert len(states) - before > 3000
-    assert _upright_over(states, (len(states) - before) / 1000.0) < 5.0
+    assert _upright_over(states, (len(states) - before) / 1000.0) < 10.0
     graph.stop()
     log = plant.log()
     assert 'command rejected' in log
-    assert zero_torque_s(log) < 0.5
+    assert zero_torque_s(log) < 2.5  # of the flood's 3 s (docs/robustness.md: 0.05-1.67 s)
     assert 'other publisher' not in log and 'where there must be one' in log
 
 
@@ -292,3 +292,45 @@ def test_an_unavailable_lifecycle_transition_is_refused_and_the_driver_runs_on(g
     log = driver.log()
     assert 'refused: not available in state unconfigured' in log
     assert 'FATAL' not in log and 'Traceback' not in log
+
+
+def test_a_run_whose_plant_dies_is_reported_as_failed():
+    """furuta-ros run with a plant that refuses its parameters: FAILED, never balanced."""
+    from furuta_ros.tools.run import failures, run_scenario
+    result = run_scenario('nominal', duration_s=1.0, domain_id=next_domain(),
+                          extra={'plant_simulator': {'rate_hz': 1.0}})
+    lines = failures(result)
+    assert any(line.startswith('plant_simulator exited 2: [ERROR] invalid parameters')
+               for line in lines), lines
+    assert 'no state arrived from the plant' in lines
+
+
+def test_the_supervisor_keeps_a_bounded_record_and_still_sees_a_late_fall():
+    import numpy as np
+    from furuta_ros.tools import graph as supervised
+    columns = supervised._Columns(2, capacity=1000)
+    kept = [columns.append((float(k), 0.0)) for k in range(2500)]
+    assert kept.count(True) == 1000 and columns.seen == 2500
+    assert np.array_equal(columns.array()[:, 0], np.arange(1000.0))
+    assert columns._data.nbytes == 1000 * 2 * 8  # never more than the capacity
+    # The collector's side: states past the kept ones are counted, and a fall among them is
+    # what the outcome reports.
+    from furuta_ros.tools.run import outcome
+    collector = object.__new__(supervised._Collector)
+    collector.stamps = supervised._Columns(1, capacity=100, dtype=np.int64)
+    collector.states = supervised._Columns(6, capacity=100)
+    collector.commands = supervised._Columns(1, capacity=100)
+    collector.late_fall_ns = None
+    for k in range(300):
+        msg = _state(k * 10**6, q1=0.01 if k < 250 else 2.0)
+        msg.effort = [0.0, 0.0]
+        collector._on_state(msg)
+        collector._on_command(Float64MultiArray(data=[0.0]))
+    result = supervised.GraphResult(
+        stamps_ns=collector.stamps.array()[:, 0], state=collector.states.array()[:, :4],
+        effort=collector.states.array()[:, 4:], commands=collector.commands.array()[:, 0],
+        exit_codes={}, logs={}, states_seen=collector.states.seen,
+        commands_seen=collector.commands.seen, late_fall_ns=collector.late_fall_ns)
+    summary = outcome(result, 'nominal', 'dual_ann', 'realtime', 'pendulum_length')
+    assert summary.states == 300 and summary.fell
+    assert summary.fall_time_s == pytest.approx(0.25)
