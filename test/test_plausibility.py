@@ -212,3 +212,19 @@ def test_an_hour_of_noise_is_generated_lazily_and_forgotten_by_the_plant():
     lazy = disturbance.iter_events_from_parameters(
         {'kind': 'noise', 'hold_s': 1e-3, 'start_s': 0.0}, 3600.0)
     assert [e.torque_nm for e in whole[:2500]] == [next(lazy).torque_nm for _ in range(2500)]
+
+
+def test_a_sim_time_stamp_far_ahead_is_refused_by_the_gap():
+    """A lockstep stream (stamps far behind the wall clock) is guarded by the gap check."""
+    gate = StampGate(ahead_tolerance_s=0.05, restart_after=10, max_gap_s=1.0)
+    now = 1_800_000_000 * 10**9  # a wall clock: every sim-time stamp is far behind it
+    assert gate.admit(5 * 10**9, now) is None
+    assert 'after the last one' in gate.admit(1000 * 10**9, now)  # a rogue, 995 s ahead
+    assert gate.admit(5 * 10**9 + 10**6, now) is None  # the real stream goes on
+
+
+def test_a_stream_that_jumped_forward_is_followed_after_ten_states():
+    gate = StampGate(ahead_tolerance_s=0.05, restart_after=10, max_gap_s=1.0)
+    assert gate.admit(10**9, None) is None
+    outcomes = [gate.admit(100 * 10**9 + k * 10**6, None) is None for k in range(11)]
+    assert outcomes == [False] * 9 + [True, True]

@@ -13,9 +13,11 @@ node parameter; its default and the reason for it are in docs/robustness.md:
   limit for 3 s, reaches 876 rad/s, under a third of the bound at 1 kHz;
 - the arm angle is below ``max_arm_angle_rad``: the arm turns freely, but beyond 1e6 rad (160,000
   revolutions) a double no longer holds it to 1e-10 rad, and no run gets there;
-- a stamp is not more than ``ahead_tolerance_s`` ahead of the receiver's clock, and newer than
-  the last one accepted. A stream whose stamps went back (a restarted plant, a replayed bag)
-  is followed again after ``restart_after`` consecutive, increasing stamps.
+- a stamp is not more than ``ahead_tolerance_s`` ahead of the receiver's clock, newer than the
+  last one accepted, and not more than ``max_gap_s`` after it: the clock check cannot see a
+  sim-time stream (its stamps are far behind a wall clock), the gap check can. A stream that
+  went back or jumped (a restarted plant, a replayed bag) is followed again after
+  ``restart_after`` consecutive stamps that are consistent among themselves.
 """
 
 from dataclasses import dataclass
@@ -66,17 +68,23 @@ class StampGate:
     Accept the stamps of one stream: not ahead of the receiver's clock, newer than the last.
 
     :param ahead_tolerance_s: how far ahead of the receiver's clock a stamp may be.
-    :param restart_after: this many consecutive refused-as-old stamps, each newer than the
-        one before, are a stream that restarted; the gate follows it from the last one.
+    :param restart_after: this many consecutive stamps refused as old or as a jump, each newer
+        than the one before and within ``max_gap_s`` of it, are a stream that restarted; the
+        gate follows it from the last one.
+    :param max_gap_s: the longest step from one accepted stamp to the next.
     """
 
-    def __init__(self, ahead_tolerance_s: float, restart_after: int = 10):
+    def __init__(self, ahead_tolerance_s: float, restart_after: int = 10,
+                 max_gap_s: float = 1.0):
         if not 0.0 <= ahead_tolerance_s < math.inf:
             raise ValueError('ahead_tolerance_s must be >= 0 and finite')
         if restart_after < 1:
             raise ValueError('restart_after must be >= 1')
+        if not 0.0 < max_gap_s < math.inf:
+            raise ValueError('max_gap_s must be > 0 and finite')
         self.ahead_tolerance_ns = int(ahead_tolerance_s * 1e9)
         self.restart_after = int(restart_after)
+        self.max_gap_ns = int(max_gap_s * 1e9)
         self.reset()
 
     def reset(self):
@@ -96,13 +104,17 @@ class StampGate:
         if now_ns is not None and stamp_ns - now_ns > self.ahead_tolerance_ns:
             return (f'stamp {stamp_ns * 1e-9:.6f} s is {(stamp_ns - now_ns) * 1e-9:.6g} s ahead '
                     f"of this node's clock (tolerance {self.ahead_tolerance_ns * 1e-9:g} s)")
-        if self.last_ns is not None and stamp_ns <= self.last_ns:
+        last = self.last_ns
+        if last is not None and not 0 < stamp_ns - last <= self.max_gap_ns:
             run = self._old_run
-            if run and stamp_ns <= run[-1]:
+            if run and not 0 < stamp_ns - run[-1] <= self.max_gap_ns:
                 run.clear()
             run.append(stamp_ns)
             if len(run) < self.restart_after:
-                return f'stamp {stamp_ns} ns is not newer than {self.last_ns} ns'
+                if stamp_ns <= last:
+                    return f'stamp {stamp_ns} ns is not newer than {last} ns'
+                return (f'stamp {stamp_ns * 1e-9:.6f} s is {(stamp_ns - last) * 1e-9:.6g} s after '
+                        f'the last one (at most {self.max_gap_ns * 1e-9:g} s)')
             self.restarted = True
         self._old_run = []
         self.last_ns = stamp_ns

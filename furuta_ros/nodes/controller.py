@@ -84,7 +84,8 @@ class ControllerNode(Node):
                           round(sampling_rate_bound(20000.0), 3)),
             require_float(values, 'plausible.max_arm_angle_rad', 1e-3, ARM_ANGLE_MAX_RAD))
         self._stamps = StampGate(require_float(values, 'plausible.stamp_ahead_s', 0.0, 60.0),
-                                 require_int(values, 'plausible.restart_after', 1, 100000))
+                                 require_int(values, 'plausible.restart_after', 1, 100000),
+                                 require_float(values, 'plausible.max_stamp_gap_s', 1e-3, 3600.0))
         plant = PlantParams.from_parameters(values)
         # Every declared gain is checked, the other laws' too: a value set now and never used
         # is a mistake all the same (docs/robustness.md).
@@ -151,8 +152,10 @@ class ControllerNode(Node):
             'a state with a larger |arm angle| is rejected (docs/robustness.md)')
         add('plausible.stamp_ahead_s', 0.05,
             "a state stamped further ahead of this node's clock is rejected, s")
+        add('plausible.max_stamp_gap_s', 1.0,
+            'a state stamped further after the last accepted one is rejected, s')
         add('plausible.restart_after', 10,
-            'this many increasing stamps older than the last accepted: the stream restarted')
+            'this many consistent stamps refused as old or as a jump: the stream restarted')
         add('executor', 'events', 'events (rclpy.experimental.EventsExecutor) or single')
         for controller_type in ('dual_ann', 'moreno', 'sicard', 'lqr'):
             prefix = PARAMETER_PREFIX[controller_type]
@@ -184,8 +187,8 @@ class ControllerNode(Node):
             self._reject(reason)
             return
         if self._stamps.restarted:
-            self.get_logger().warning('the state stream went back in time (a restarted plant?): '
-                                      f'following it from {stamp_ns * 1e-9:.6f} s')
+            self.get_logger().warning('the state stream went back or jumped (a restarted '
+                                      f'plant?): following it from {stamp_ns * 1e-9:.6f} s')
         if not self._checked_peers and not self._check_sole_commander():
             return
         self._apply_references(stamp_ns)

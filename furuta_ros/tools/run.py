@@ -8,6 +8,7 @@ friction file), ``controller.yaml``, ``plant_simulator.yaml`` and ``scenario_<na
 
 from dataclasses import dataclass
 import json
+import math
 import os
 import re
 import signal
@@ -120,7 +121,8 @@ def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=No
                         record, motor, params_files)
     plant = plant_of(nodes).parameters()
     duration = plant.get('duration_s', 10.0)
-    timeout = 60.0 + (duration or 3600.0) * (20.0 if mode == 'lockstep' else 2.0)
+    # duration 0 runs until Ctrl-C: no deadline then.
+    timeout = 60.0 + duration * (20.0 if mode == 'lockstep' else 2.0) if duration else math.inf
     graph = run_graph(nodes, timeout_s=timeout, stream=stream, log_dir=log_dir,
                       domain_id=domain_id)
     rate = plant.get('rate_hz', 1000.0)
