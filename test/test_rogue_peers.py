@@ -210,20 +210,32 @@ def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer):
     assert 'other publisher' not in log and 'where there must be one' in log
 
 
-def test_a_second_plant_and_a_second_controller_refuse_to_run(graph, peer):
+def test_a_second_plant_and_a_second_controller_refuse_to_run(graph, peer, tmp_path):
     states = peer.collect(JointState, '/joint_states')
-    first = _balanced_graph(graph, duration_s=0.0)
-    assert peer.wait_until(lambda: len(states) > 1000, 30.0)
-    second_plant = graph.start('plant_simulator', wait_for_subscribers=2)
-    second_controller = graph.start('controller')
+    # LQR: starting two more processes takes this 2-core machine's CPU for a second, a delay
+    # the dual ANN at its margin does not always survive (docs/hardware.md); the peers are
+    # the question here.
+    first = _balanced_graph(graph, controller='lqr', duration_s=0.0)
+    assert peer.wait_until(lambda: len(states) > 2500, 30.0)  # its diagnostics give its age
+    (tmp_path / 'newcomers').mkdir()  # their logs apart from the first ones' (same names)
+    newcomers = Graph(graph.domain_id, str(tmp_path / 'newcomers'))
+    second_plant = newcomers.start('plant_simulator', wait_for_subscribers=2)
+    second_controller = newcomers.start('controller')
+    graph.processes.extend([second_plant, second_controller])  # stopped with the graph
     for process in (second_plant, second_controller):
         deadline = time.monotonic() + 30.0
         while process.poll() is None and time.monotonic() < deadline:
             peer.spin_for(0.1)
         assert process.poll() == 1, process.log()
         assert 'refusing to run two' in process.log()
-    assert first.poll() is None
-    assert _upright_over(states, 1.0) < 3.0
+    # The first ones run on. Until discovery showed a newcomer the older node (up to 3 s on
+    # this machine, docs/robustness.md), both ran, and the controller answered two plants'
+    # states: whether the pendulum survives that is physics, not asserted here.
+    count = len(states)
+    peer.spin_for(1.0)
+    assert first.poll() is None and len(states) > count + 800
+    assert all(p.poll() is None for p in graph.processes if p not in (second_plant,
+                                                                      second_controller))
 
 
 def test_runtime_changes_that_would_break_the_loop_are_refused(graph, peer):

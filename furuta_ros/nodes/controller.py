@@ -49,8 +49,8 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .arm_reference import REFERENCE_TOPIC
-from .peers import PeerConflict, SolePublisher
-from .plant_simulator import COMMAND_TOPIC, ns_from_stamp, STATE_TOPIC
+from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
+from .plant_simulator import COMMAND_TOPIC, ns_from_stamp, PEER_CHECK_S, STATE_TOPIC
 from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
 from ..core.contract import InvalidMessage, JOINT_NAMES, state_from_joint_state
 from ..core.controllers import ARM_ANGLE_MAX_RAD, spec_value, SWINGUP_SPECS, TORQUE_LIMIT_MAX_NM
@@ -122,8 +122,10 @@ class ControllerNode(Node):
         self._sole_commander = SolePublisher(self, COMMAND_TOPIC)
         self._one_plant = SolePublisher(self, STATE_TOPIC, own=0, allowed=1)
         self._checked_peers = False
+        self._seniority = Seniority(self, ('controller: law',), 'published')
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(PEER_CHECK_S, self._check_peers)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
             f'{self.controller_type} ({self.mode}) at {rate:g} Hz nominal, limit '
@@ -223,14 +225,22 @@ class ControllerNode(Node):
         """Return True once the node refused to run (runtime.spin stops then)."""
         return self._refused
 
-    def _publish_diagnostics(self):
-        self._sole_commander.check()
+    def _check_peers(self):
+        others = self._sole_commander.check()
         self._one_plant.check()
+        if (others and not self._refused
+                and self._seniority.younger_than_another(self.published)):
+            # Discovery showed the other only after this one's first state.
+            self.get_logger().error(f'{", ".join(others)} commanded the plant before this '
+                                    'controller: refusing to run two controllers against one')
+            self._refused, self.exit_code = True, 1
+
+    def _publish_diagnostics(self):
         law = DiagnosticStatus(name='controller: law', hardware_id=self.controller_type)
         law.level = DiagnosticStatus.WARN if self._recoveries else DiagnosticStatus.OK
         law.message = (self.controller.last_recovery if self._recoveries else 'running')
         law.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('published', self.published), ('rejected', self.rejected),
+            ('instance', INSTANCE), ('published', self.published), ('rejected', self.rejected),
             ('recoveries', self._recoveries))]
         array = DiagnosticArray(status=[law, self._sole_commander.status('controller: command'),
                                         self._one_plant.status('controller: states')])

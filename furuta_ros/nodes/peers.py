@@ -7,9 +7,24 @@ controllers fight over one arm. A message does not say who sent it (rclpy 7.1's 
 holds timestamps and sequence numbers, not the publisher's gid), so the graph is where a second
 writer shows: ``get_publishers_info_by_topic`` lists every writer with its node's name, a
 duplicate of this node's own name included.
+
+Discovery takes time: a plant that starts while another runs can begin before the graph shows
+it the other's writer (1.6 s under load, once). So the newcomer is also found while both run: each
+plant and controller puts its instance and its age (periods run, commands published) on
+/diagnostics, and the one that finds a second publisher and an older namesake there yields
+(``Seniority``), within a diagnostics period of the other's discovery.
 """
 
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+import os
+import socket
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from .qos import keep_last
+
+# This process, as its /diagnostics say it: a namesake's entries carry another.
+INSTANCE = f'{socket.gethostname()}:{os.getpid()}'
 
 
 class PeerConflict(RuntimeError):
@@ -77,3 +92,41 @@ class SolePublisher:
             status.message = f'sole publisher on {self.topic}'
         status.values = [KeyValue(key='other_publishers', value=','.join(self.others))]
         return status
+
+
+class Seniority:
+    """
+    The age of the other instances of this node, from their /diagnostics entries.
+
+    ``status_names`` are the entries to read (``plant_simulator: loop``); ``age_key`` their
+    value that grows while the node runs. An entry of ``seniors`` (the hardware driver's) is
+    older than any age: a simulator never displaces a device. Only instances heard from in the
+    last ``fresh_s`` count: one that has stopped is no rival.
+    """
+
+    def __init__(self, node, status_names, age_key, seniors=(), fresh_s=5.0):
+        self.status_names, self.age_key, self.seniors = set(status_names), age_key, set(seniors)
+        self.fresh_s = fresh_s
+        self.ages = {}  # instance -> (latest age, monotonic time it was heard)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                 keep_last(50))
+
+    def _on_diagnostics(self, array):
+        for status in array.status:
+            if status.name not in self.status_names | self.seniors:
+                continue
+            values = {item.key: item.value for item in status.values}
+            instance = values.get('instance', status.name)
+            if instance == INSTANCE:
+                continue
+            try:
+                age = float(values.get(self.age_key, 'inf'))
+            except ValueError:
+                continue
+            self.ages[instance] = (float('inf') if status.name in self.seniors else age,
+                                   time.monotonic())
+
+    def younger_than_another(self, own_age):
+        """Return True if another instance, heard from lately, is older than ``own_age``."""
+        recent = time.monotonic() - self.fresh_s
+        return any(age > own_age for age, heard in self.ages.values() if heard >= recent)

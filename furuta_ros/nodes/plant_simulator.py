@@ -47,7 +47,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import qos
-from .peers import PeerConflict, SolePublisher
+from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
 from .runtime import running, spin_until, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
@@ -65,6 +65,7 @@ STATE_TOPIC = '/joint_states'
 COMMAND_TOPIC = '/effort_controller/commands'
 DISTURBANCE_TOPIC = '/disturbance'
 READERS_STEADY_S = 0.3  # the graph's readers must all be matched and unchanged this long
+PEER_CHECK_S = 0.1  # how often the graph is asked for a second publisher (a local lookup)
 
 
 def stamp_from_ns(ns):
@@ -142,9 +143,13 @@ class PlantSimulator(Node):
                                  qos.DISTURBANCE_PLANT)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._sole_plant = SolePublisher(self, STATE_TOPIC)
+        self._seniority = Seniority(self, ('plant_simulator: loop',), 'run_periods',
+                                    seniors=('hardware_driver: device',))
+        self._yield_reason = None
         self._one_controller = SolePublisher(self, COMMAND_TOPIC, own=0, allowed=1)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(stats_period, self._publish_stats)
+        self.create_timer(PEER_CHECK_S, self._check_peers)
         self._message = JointState()
         self._message.name = list(JOINT_NAMES)
         self.get_logger().info(
@@ -247,9 +252,15 @@ class PlantSimulator(Node):
                     'its stamps would change clock mid-stream (restart it with the new value)')
         return SetParametersResult(successful=True)
 
-    def _publish_stats(self):
-        self._sole_plant.check()
+    def _check_peers(self):
+        others = self._sole_plant.check()
         self._one_controller.check()
+        if others and self._seniority.younger_than_another(self.stats.total_cycles):
+            # Both run: discovery showed the other only after this one had started.
+            self._yield_reason = (f'{", ".join(others)} published on {STATE_TOPIC} before '
+                                  'this plant: refusing to run two plants against one')
+
+    def _publish_stats(self):
         summary = self.stats.summary()
         self.stats.window_reset()
         age = self._command_age_s()
@@ -257,7 +268,8 @@ class PlantSimulator(Node):
         status.level = DiagnosticStatus.OK if not self._watchdog_tripped else DiagnosticStatus.WARN
         status.message = 'watchdog: zero torque' if self._watchdog_tripped else 'running'
         run = {f'run_{k}': v for k, v in self.run_summary().items()}
-        values = {'mode': self.mode, **{k: f'{v:.9g}' for k, v in {**summary, **run}.items()},
+        values = {'mode': self.mode, 'instance': INSTANCE,
+                  **{k: f'{v:.9g}' for k, v in {**summary, **run}.items()},
                   'command_age_s': f'{age:.6f}' if age is not None else 'none'}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status, self._sole_plant.status('plant_simulator: states'),
@@ -335,6 +347,8 @@ class PlantSimulator(Node):
                 self._run_lockstep(spin_once)
             else:
                 self._run_realtime(spin_once)
+            if self._yield_reason is not None:
+                raise PeerConflict(self._yield_reason)
             wall = time.monotonic() - self._loop_started
             # The recorder must get the last states and the last clocks too: a RELIABLE writer
             # that exits takes with it whatever its readers have not acknowledged.
@@ -352,7 +366,7 @@ class PlantSimulator(Node):
             self._done = True
 
     def _running(self):
-        return not self._stop and running(self)
+        return not self._stop and self._yield_reason is None and running(self)
 
     def _run_realtime(self, spin_once):
         # Any subscriber (a viewer, a recorder) could satisfy wait_for_subscribers before the
