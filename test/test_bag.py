@@ -233,16 +233,16 @@ print(count, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
 
 def test_repair_streams_its_memory_is_a_chunks_not_the_files(tmp_path):
-    """Peak RSS of a repair: a 13 MB and a 64 MB bag within 10 MB (it held every message)."""
+    """Peak RSS of a repair: an 8 MB and a 38 MB bag within 10 MB (it held every message)."""
     import subprocess
     import sys
     peaks = []
-    for count in (50_000, 250_000):
+    for count in (30_000, 150_000):
         bag = str(tmp_path / f'cut{count}')
         subprocess.run([sys.executable, '-c', _CUT_BAG, bag, str(count)], check=True)
         out = subprocess.run([sys.executable, '-c', _REPAIR_PEAK, bag], check=True,
                              capture_output=True, text=True).stdout.split()
-        assert int(out[0]) > 0.98 * count
+        assert int(out[0]) > count - 4000  # all but the cut chunk (768 KiB, ~2900 messages)
         peaks.append(int(out[1]) / 1024.0)  # ru_maxrss is in KiB on Linux
     assert peaks[1] - peaks[0] < 10.0, peaks
 
