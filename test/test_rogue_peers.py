@@ -238,8 +238,8 @@ def test_a_second_plant_and_a_second_controller_refuse_to_run(graph, peer, tmp_p
     # this machine, docs/robustness.md), both ran, and the controller answered two plants'
     # states: whether the pendulum survives that is physics, not asserted here.
     count = len(states)
-    peer.spin_for(1.0)
-    assert first.poll() is None and len(states) > count + 800
+    assert peer.wait_until(lambda: len(states) > count + 1000, 10.0)  # its stream goes on
+    assert first.poll() is None
     assert all(p.poll() is None for p in graph.processes if p not in (second_plant,
                                                                       second_controller))
 
