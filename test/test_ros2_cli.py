@@ -58,6 +58,9 @@ def domain_env(workspace):
         env = dict(workspace, ROS_DOMAIN_ID=str(held.domain_id),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
         yield env, held.domain_id
+        # `ros2 node`, `topic`, `param` start a daemon on the test's domain, which outlives the
+        # test: stop it, so no participant of this test stays on a domain the next one leases.
+        ros2(env, 'daemon', 'stop', timeout_s=30)
 
 
 @pytest.fixture
