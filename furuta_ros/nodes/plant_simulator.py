@@ -65,7 +65,7 @@ STATE_TOPIC = '/joint_states'
 COMMAND_TOPIC = '/effort_controller/commands'
 DISTURBANCE_TOPIC = '/disturbance'
 READERS_STEADY_S = 0.3  # the graph's readers must all be matched and unchanged this long
-PEER_CHECK_S = 0.1  # how often the graph is asked for a second publisher (a local lookup)
+PEER_CHECK_S = 0.5  # how often the graph is asked for a second publisher (200 us a lookup)
 
 
 def stamp_from_ns(ns):
