@@ -18,35 +18,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .graph_helpers import Graph, lease, next_domain, Peer
+from .graph_helpers import next_domain
 
 DT = 1e-3
-
-
-@pytest.fixture
-def domain():
-    with lease(next_domain()) as held:
-        yield held.domain_id
 
 
 @pytest.fixture
 def run_domain():
     """Return a domain for run_scenario, which leases it itself."""
     return next_domain()
-
-
-@pytest.fixture
-def graph(domain, tmp_path):
-    started = Graph(domain, str(tmp_path))
-    yield started
-    started.stop()
-
-
-@pytest.fixture
-def peer(domain):
-    node = Peer(domain)
-    yield node
-    node.close()
 
 
 def offline(duration_s, disturbances=()):

@@ -23,27 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .graph_helpers import Graph, lease, next_domain, Peer
-
-
-@pytest.fixture
-def domain():
-    with lease(next_domain()) as held:
-        yield held.domain_id
-
-
-@pytest.fixture
-def graph(domain, tmp_path):
-    started = Graph(domain, str(tmp_path))
-    yield started
-    started.stop()
-
-
-@pytest.fixture
-def peer(domain):
-    node = Peer(domain)
-    yield node
-    node.close()
+from .graph_helpers import Graph, next_domain
 
 
 def _stamp_ns(ns):

@@ -141,8 +141,9 @@ class QueuedBagWriter:
         self._queue.put(('messages', (topic, messages), None))
 
     def _drain(self):
-        # Polled, not woken per item: on this VM a thread wake-up costs ~80 us, and waking the
-        # writer for each of the recorder's 600 hand-overs a second cost 4-5 % of a core.
+        # Polled, not woken per item: on the 2-vCPU machine a thread wake-up costs ~80 us;
+        # waking the writer for each of the recorder's 600 hand-overs a second cost 4-5 % of a
+        # core.
         while True:
             time.sleep(self.poll_period_s)
             while True:
