@@ -101,17 +101,8 @@ def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path):
     module_name, class_name, params = NODE_CLASSES[name]
     node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
     _prepare(name, tmp_path)
-    args = ['--ros-args'] + [item for p in params for item in ('-p', p.format(tmp=tmp_path))]
-    rclpy.init(args=args, domain_id=99)  # the node classes take the default context
-    try:
-        node = node_class()
-        declared = list(node._parameters)
-        close = getattr(node, 'close', None)
-        if close is not None:
-            close()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+    declared = _build(node_class, [p.format(tmp=tmp_path) for p in params])
+    assert isinstance(declared, dict), declared
     prefixes = {prefix for prefix in MODEL_PREFIXES
                 if any(key.startswith(prefix) for key in declared)}
     assert prefixes == set(MODEL_PARAMETERS.get(name, ())), name
@@ -132,10 +123,10 @@ def test_remaps_reach_the_command_line(tmp_path):
 
 
 def _build(node_class, params):
-    """Build a node class with ``name:=value`` parameters; return the error it raised."""
+    """Build a node class with ``name:=value`` parameters; return its parameters or error."""
     from rclpy.exceptions import ParameterException
     args = ['--ros-args'] + [item for p in params for item in ('-p', p)]
-    rclpy.init(args=args, domain_id=99)
+    rclpy.init(args=args, domain_id=99)  # the node classes take the default context
     try:
         node = node_class()
         declared = dict(node._parameters)
