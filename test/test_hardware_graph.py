@@ -6,6 +6,7 @@ The controller is the simulator's, unchanged; the driver's port is the fake devi
 process that falls behind can hold a publisher for hundreds of milliseconds.
 """
 
+import bisect
 import math
 import os
 import signal
@@ -174,6 +175,30 @@ def kill_and_expect_zero_torque(rig, process, within_s, signum=signal.SIGKILL):
     assert truth and all(effort == 0.0 for t, effort in truth if t > deadline)
 
 
+def measured_against_truth(states, truth, within_s=0.0005):
+    """
+    Return, per truth sample with a state stamped within ``within_s``, the error past allowance.
+
+    The allowance is 2 deg plus the pendulum's motion over 15 ms, the filter's and the link's lag
+    at most (the truth is stamped when the fake answers, the state when the driver reads it).
+    A sample the watchers took without a state near it (dropped by a busy test process) counts
+    for nothing rather than being compared with a state from another moment.
+    """
+    stamps = [seconds(s) for s in states]
+    errors = []
+    for sample in truth:
+        stamp = seconds(sample)
+        index = bisect.bisect_left(stamps, stamp)
+        near = [i for i in (index - 1, index) if 0 <= i < len(stamps)
+                and abs(stamps[i] - stamp) <= within_s]
+        if not near:
+            continue
+        measured = states[min(near, key=lambda i: abs(stamps[i] - stamp))]
+        error = abs(math.remainder(measured.position[1] - sample.position[1], 2 * math.pi))
+        errors.append(error - math.radians(2.0) - 0.015 * abs(sample.velocity[1]))
+    return errors
+
+
 @pytest.fixture
 def rig_factory(tmp_path):
     rigs = []
@@ -205,12 +230,11 @@ def test_the_driver_serves_the_contract_and_is_recorded_like_the_simulator(rig_f
     assert any(s.effort[0] != 0.0 for s in states)  # the controller's torque reaches the motor
     assert all(abs(s.effort[0]) <= 4.0 + 1e-9 for s in states)  # saturated at max_torque_nm
     # The driver's states are the device's: quantised and filtered, but the true pendulum.
-    newest_truth = rig.truth[-1]
-    measured = min(states, key=lambda s: abs(seconds(s) - seconds(newest_truth)))
-    true_q1 = math.remainder(newest_truth.position[1], 2 * math.pi)
-    # The truth comes at 100 Hz: allow for the pendulum's motion over one of its periods.
-    allowed = math.radians(2.0) + 0.015 * abs(newest_truth.velocity[1])
-    assert abs(math.remainder(measured.position[1] - true_q1, 2 * math.pi)) < allowed
+    errors = measured_against_truth(states, rig.truth)
+    assert len(errors) > 50, (len(rig.truth), len(states))
+    errors.sort()
+    assert errors[len(errors) // 2] < 0.0, errors[::10]  # the median pair, with its allowance
+    assert errors[int(0.9 * len(errors))] < 0.0, errors[::10]
     _, _, values = rig.wait_for_status(lambda s: 'rtt_p50_s' in s[2])
     assert float(values['rtt_p50_s']) < 0.005 and float(values['period_mean_s']) < 0.005
     rig.close()

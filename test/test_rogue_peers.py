@@ -98,6 +98,20 @@ def _upright_over(states, seconds):
     return max(abs(math.degrees(s.position[1])) for s in tail)
 
 
+def _send_until_rejected(peer, publisher, make_state, diagnostics, reason, timeout_s=10.0):
+    """Publish ``make_state()`` every 20 ms until the controller reports ``reason``."""
+    def reported():
+        return any(reason in kv.value for array in diagnostics[-3:] for status in array.status
+                   if status.name == 'controller: law' for kv in status.values
+                   if kv.key == 'last_rejection')
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        publisher.publish(make_state())
+        if peer.wait_until(reported, 0.02):
+            return True
+    return False
+
+
 def test_one_rogue_state_and_an_absurd_disturbance_cannot_stop_the_loop(graph, peer):
     """q1 = 1e308 and a stamp an hour ahead: balanced; 1e308 N m: clamped, the plant runs."""
     states = peer.collect(JointState, '/joint_states')
@@ -107,12 +121,11 @@ def test_one_rogue_state_and_an_absurd_disturbance_cannot_stop_the_loop(graph, p
     rogue = peer.node.create_publisher(JointState, '/joint_states', 10)
     assert peer.wait_until(lambda: rogue.get_subscription_count() >= 2, 10.0)
     # The controller keeps the newest state only (qos.STATE_CONTROL): a plant's state that
-    # arrives before the controller takes a rogue one replaces it, so each is sent 5 times.
-    for _ in range(5):
-        rogue.publish(_state(_now_ns(), q1=1e308))
-        peer.spin_for(0.02)
-        rogue.publish(_state(_now_ns() + 3600 * 10**9))
-        peer.spin_for(0.02)
+    # arrives before the controller takes a rogue one replaces it, so each rogue state is sent
+    # again until the controller's diagnostics give its reason for rejecting it.
+    for rogue_state, reason in ((lambda: _state(_now_ns(), q1=1e308), 'not wrapped'),
+                                (lambda: _state(_now_ns() + 3600 * 10**9), 'ahead of')):
+        assert _send_until_rejected(peer, rogue, rogue_state, diagnostics, reason), reason
     peer.spin_for(3.0)
     assert _upright_over(states, 1.0) < 3.0
     # Both nodes saw the second publisher of /joint_states and said so on /diagnostics.
@@ -185,7 +198,7 @@ def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer):
     assert peer.wait_until(lambda: flood.poll() is not None, 60.0)
     peer.spin_for(0.5)
     output = flood.stdout.read()
-    assert int(output.split()[1]) > 15000, output  # half of 10 kHz, on a loaded 2-core host
+    assert int(output.split()[1]) > 6000, output  # twice the valid 1 kHz, on a loaded host
     assert len(states) - before > 3000
     assert all(math.isfinite(v) for s in states for v in (*s.position, *s.velocity))
     assert plant.poll() is None

@@ -102,6 +102,7 @@ class ControllerNode(Node):
         self.exit_code = 0
         self.executor_kind = values['executor']
         self.rejected = 0
+        self._last_rejection = ''  # why the newest rejected state was, on /diagnostics
         self.published = 0  # commands, reported at the end to count a recording against
 
         self.command_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC,
@@ -241,7 +242,7 @@ class ControllerNode(Node):
         law.message = (self.controller.last_recovery if self._recoveries else 'running')
         law.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ('instance', INSTANCE), ('published', self.published), ('rejected', self.rejected),
-            ('recoveries', self._recoveries))]
+            ('last_rejection', self._last_rejection), ('recoveries', self._recoveries))]
         array = DiagnosticArray(status=[law, self._sole_commander.status('controller: command'),
                                         self._one_plant.status('controller: states')])
         array.header.stamp = self.get_clock().now().to_msg()
@@ -286,6 +287,7 @@ class ControllerNode(Node):
 
     def _reject(self, reason):
         self.rejected += 1
+        self._last_rejection = reason
         self._warnings.warn(f'joint_states rejected: {reason}')
 
     def _on_reset(self, _request, response):
