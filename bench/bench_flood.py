@@ -14,6 +14,7 @@ Run: ``make bench-flood`` (``.venv/bin/python bench/bench_flood.py [DEPTH...]``,
 """
 
 import json
+import logging
 import math
 import os
 import re
@@ -21,12 +22,17 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
 
+from furuta_ros.core.contract import InvalidMessage, torque_from_command
+from furuta_ros.nodes.runtime import command_torque, ThrottledWarnings
 from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, Process
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
@@ -98,9 +104,40 @@ def one_depth(depth, log_dir):
     return row
 
 
+def rejection_cost_us(repeats=20, batch=2000):
+    """
+    Return the median cost of rejecting one NaN command, in us: read in place, deserialised.
+
+    The plant reads its commands in place (runtime.command_torque); the second figure is the
+    same check after rclpy builds the message first, as a typed reader does.
+    """
+    logger = logging.getLogger('bench_flood')
+    logger.addHandler(logging.NullHandler())
+    logger.propagate = False
+    warnings = ThrottledWarnings(logger, period_s=1e9)
+    serialized = serialize_message(Float64MultiArray(data=[math.nan]))
+
+    def in_place():
+        command_torque(serialized, warnings)
+
+    def deserialised():
+        try:
+            torque_from_command(deserialize_message(serialized, Float64MultiArray).data)
+        except InvalidMessage as error:
+            warnings.warn(f'command rejected: {error}')
+    costs = {}
+    for name, reject in (('in_place', in_place), ('deserialised', deserialised)):
+        samples = sorted(timeit.timeit(reject, number=batch) / batch for _ in range(repeats))
+        costs[name] = samples[repeats // 2] * 1e6
+    return costs
+
+
 def main():
     """Run both depths and print the table."""
     log_dir = tempfile.mkdtemp(prefix='bench_flood_')
+    costs = rejection_cost_us()
+    print(f'rejecting one NaN command: {costs["in_place"]:.2f} us read in place, '
+          f'{costs["deserialised"]:.2f} us deserialised first (medians of 20 x 2000)')
     rows = []
     for depth in [int(arg) for arg in sys.argv[1:]] or (1, 10, 100):
         os.makedirs(os.path.join(log_dir, str(depth)))
@@ -114,7 +151,8 @@ def main():
     out = os.path.join(HERE, 'results', 'flood.json')
     with open(out, 'w', encoding='utf-8') as handle:
         json.dump({'command': 'make bench-flood', 'date': time.strftime('%Y-%m-%d'),
-                   'commit': commit, 'rows': rows}, handle, indent=1)
+                   'commit': commit, 'rejection_cost_us': costs, 'rows': rows}, handle,
+                  indent=1)
     print(f'wrote {out}')
 
 

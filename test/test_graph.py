@@ -181,9 +181,16 @@ def test_plant_rejects_bad_commands_and_disturbances(graph, peer):
     commands = peer.node.create_publisher(Float64MultiArray, '/effort_controller/commands', 10)
     disturbances = peer.node.create_publisher(JointState, '/disturbance', 10)
     assert peer.wait_until(lambda: len(states) > 100)
-    for data in ([1.0, 2.0], [], [math.nan], [0.3]):
+    for data in ([1.0, 2.0], [], [math.nan]):
         commands.publish(Float64MultiArray(data=data))
         peer.spin_for(0.05)
+    # Bytes no Float64MultiArray serialises to (rclpy publishes bytes as they are): plain CDR
+    # cut short, and an encapsulation the plant leaves to the middleware, which cannot read it.
+    for payload in (b'\x00\x01\x00\x00' + b'\xff' * 20, b'\x12\x34\x56\x78' + b'\x01' * 20):
+        commands.publish(payload)
+        peer.spin_for(0.05)
+    commands.publish(Float64MultiArray(data=[0.3]))
+    peer.spin_for(0.05)
     disturbances.publish(JointState(name=['elbow'], effort=[1.0]))
     disturbances.publish(JointState(name=['pendulum_joint'], effort=[0.0]))  # stamp 0: late
     peer.spin_for(0.3)
@@ -192,6 +199,7 @@ def test_plant_rejects_bad_commands_and_disturbances(graph, peer):
     assert plant.poll() is None
     log = plant.log()
     assert 'one torque' in log and 'non-finite' in log and 'unknown joint' in log
+    assert 'truncated' in log and 'could not be read' in log
     assert 'late by' in log
 
 

@@ -5,11 +5,12 @@ The graph side (a rogue publisher, a second plant, a flood) is test/test_rogue_p
 """
 
 import math
+import struct
 import warnings
 
 from furuta_ros.core import disturbance
 from furuta_ros.core.contract import InvalidMessage, joint_torques, state_from_joint_state
-from furuta_ros.core.contract import torque_from_command
+from furuta_ros.core.contract import torque_from_command, torque_from_serialized_command
 from furuta_ros.core.controllers import CONTROLLER_TYPES, load_controller, PARAMETER_SPECS
 from furuta_ros.core.controllers import make_controller, spec_value
 from furuta_ros.core.params import ParameterError
@@ -19,6 +20,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 PLANT = PlantParams.load()
 BOUNDS = StateBounds(sampling_rate_bound(1000.0))
@@ -93,6 +96,49 @@ def test_commands_and_disturbances_parse_to_finite_torques_or_refuse(value):
             assert math.isfinite(parse())
         except InvalidMessage:
             assert not math.isfinite(value)
+
+
+def _parsed(parse):
+    """Return ('torque', value) or ('refused', reason) for one parser call."""
+    try:
+        return 'torque', parse()
+    except InvalidMessage as error:
+        return 'refused', str(error)
+
+
+dimensions = st.lists(st.builds(MultiArrayDimension, label=st.text(max_size=9),
+                                size=st.integers(0, 2**32 - 1),
+                                stride=st.integers(0, 2**32 - 1)), max_size=3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(dims=dimensions, data_offset=st.integers(0, 2**32 - 1),
+       data=st.lists(st.floats(), max_size=3))
+def test_a_command_read_in_place_equals_the_middlewares_own_serialisation(dims, data_offset,
+                                                                          data):
+    """Fast DDS's serialiser is the oracle: every layout it writes reads back as the message."""
+    msg = Float64MultiArray(layout=MultiArrayLayout(dim=dims, data_offset=data_offset),
+                            data=data)
+    serialized = serialize_message(msg)
+    in_place = _parsed(lambda: torque_from_serialized_command(serialized))
+    assert in_place == _parsed(lambda: torque_from_command(data))
+    for cut in range(len(serialized)):  # every truncation is refused, never misread
+        assert _parsed(lambda: torque_from_serialized_command(serialized[:cut]))[0] == 'refused'
+
+
+def test_a_big_endian_command_is_read_and_other_encapsulations_are_left_to_the_middleware():
+    big_endian = b'\x00\x00\x00\x00' + struct.pack('>III', 0, 0, 1) + bytes(4) + struct.pack(
+        '>d', -1.25)
+    assert torque_from_serialized_command(big_endian) == -1.25
+    xcdr2 = b'\x00\x07' + big_endian[2:]
+    assert torque_from_serialized_command(xcdr2) is None
+
+
+@settings(max_examples=300, deadline=None)
+@given(payload=st.binary(max_size=64))
+def test_any_bytes_give_a_finite_torque_none_or_a_refusal(payload):
+    outcome, value = _parsed(lambda: torque_from_serialized_command(b'\x00\x01' + payload))
+    assert outcome == 'refused' or math.isfinite(value)
 
 
 @pytest.mark.parametrize('state, words', [

@@ -181,13 +181,12 @@ def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer):
     """
     Ten thousand NaN commands a second for 3 s, from another process: the valid ones get through.
 
-    The rejection of a NaN command costs the plant 7 us (15 us before its reason's kind was
-    cached); bench/bench_flood.py compares reader depths in one run (docs/robustness.md). On
-    this 2-core machine the flood competes with the graph for CPU: the pendulum stayed up in
-    every bench run, but fell once in a full suite, when the plant got the CPU to take only
-    1000 of the 10,000 rogue messages a second. So the test asserts what the plant controls:
-    it runs on, rejects, reports the rogue, and the watchdog held zero torque for less than
-    two thirds of the flood.
+    The plant rejects a NaN command read in place in 4.6 us (bench/bench_flood.py, which also
+    compares reader depths; docs/robustness.md). On a 2-core machine the flood competes with
+    the graph for CPU: the pendulum stayed up in most bench runs, but fell in some, when the
+    plant got the CPU to take only a fraction of the rogue messages. So the test asserts what
+    the plant controls: it runs on, rejects, reports the rogue, and the watchdog held zero
+    torque for less than two thirds of the flood.
     """
     states = peer.collect(JointState, '/joint_states')
     plant = _balanced_graph(graph, duration_s=0.0)

@@ -78,7 +78,7 @@ class HardwareDriver(LifecycleNode):
                                                          qos.STATE_PUBLISHER)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
         self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
-                                 qos.COMMAND_PLANT)
+                                 qos.COMMAND_PLANT, raw=True)  # read in place
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._sole_driver = SolePublisher(self, STATE_TOPIC)
@@ -207,8 +207,8 @@ class HardwareDriver(LifecycleNode):
             self.destroy_timer(self._autostart_timer)
 
     # -- from the controller and the user --
-    def _on_command(self, msg):
-        torque = command_torque(msg, self._warnings)
+    def _on_command(self, serialized):
+        torque = command_torque(serialized, self._warnings)
         if torque is None:
             return
         self.exchange.send(('command', torque, time.monotonic_ns(), self._published))

@@ -138,7 +138,7 @@ class PlantSimulator(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
         self.command_sub = self.create_subscription(
             Float64MultiArray, COMMAND_TOPIC, self._on_command,
-            qos.keep_last(require_int(values, 'command_queue_depth', 1, 10000)))
+            qos.keep_last(require_int(values, 'command_queue_depth', 1, 10000)), raw=True)
         self.create_subscription(JointState, DISTURBANCE_TOPIC, self._on_disturbance,
                                  qos.DISTURBANCE_PLANT)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -203,8 +203,8 @@ class PlantSimulator(Node):
             add(f'motor.{name}', value, 'the motor, with motor.enabled (config/motor_*.yaml)')
 
     # -- callbacks ------------------------------------------------------------------------------
-    def _on_command(self, msg):
-        torque = command_torque(msg, self._warnings)
+    def _on_command(self, serialized):
+        torque = command_torque(serialized, self._warnings)
         if torque is None:
             return
         if abs(torque) > self.max_torque_nm:

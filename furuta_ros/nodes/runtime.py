@@ -17,14 +17,16 @@ import time
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy._rclpy_pybind11 import RCLError, RMWError
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-from ..core.contract import InvalidMessage, torque_from_command
+from ..core.contract import InvalidMessage, torque_from_command, torque_from_serialized_command
 from ..core.params import ParameterError, read_yaml
 
 EXECUTORS = ('events', 'single')
@@ -239,13 +241,30 @@ class PlantTimeOrigin:
         self.node.destroy_subscription(self._peek)
 
 
-def command_torque(msg, warnings):
-    """Return the torque of an effort command, or None after a throttled warning."""
+def command_torque(serialized, warnings):
+    """
+    Return the torque of a serialized effort command (a raw reader's), or None after a warning.
+
+    Read in place (core.contract.torque_from_serialized_command): rejecting a flood's command
+    costs 3 us instead of the 13 us of building its message first (docs/robustness.md).
+    """
     try:
-        return torque_from_command(msg.data)
+        torque = torque_from_serialized_command(serialized)
+        if torque is None:
+            torque = torque_from_command(_deserialized_command(serialized).data)
+        return torque
     except InvalidMessage as error:
         warnings.warn(f'command rejected: {error}')
         return None
+
+
+def _deserialized_command(serialized):
+    """Deserialise a command in a form other than plain CDR, with the middleware's own code."""
+    try:
+        return deserialize_message(serialized, Float64MultiArray)
+    except RMWError as error:  # the middleware's error for bytes it cannot read
+        raise InvalidMessage(f'command of {len(serialized)} bytes could not be read: '
+                             f'{error}') from None
 
 
 def spin(node, executor_kind='events', done=None):
