@@ -182,11 +182,11 @@ def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer):
     Ten thousand NaN commands a second for 3 s, from another process: the valid ones get through.
 
     The plant rejects a NaN command read in place, in a fifth of the time a deserialised one
-    takes (bench/bench_flood.py, which also compares reader depths; docs/robustness.md). On a 2-core machine the flood competes with
-    the graph for CPU: the pendulum stayed up in most bench runs, but fell in some, when the
-    plant got the CPU to take only a fraction of the rogue messages. So the test asserts what
-    the plant controls: it runs on, rejects, reports the rogue, and the watchdog held zero
-    torque for less than two thirds of the flood.
+    takes (bench/bench_flood.py, which also compares reader depths; docs/robustness.md). On a
+    2-core machine the flood competes with the graph for CPU: the pendulum stayed up in most
+    bench runs, but fell in some, when the plant got the CPU to take only a fraction of the
+    rogue messages. So the test asserts what the plant controls: it runs on, rejects, reports
+    the rogue, and the watchdog held zero torque for less than two thirds of the flood.
     """
     states = peer.collect(JointState, '/joint_states')
     plant = _balanced_graph(graph, duration_s=0.0)
