@@ -68,8 +68,12 @@ def test_round_trip_through_our_reader(tmp_path, writer_class):
         assert list(again.position) == [1.234, 0.5] and again.header.stamp.nanosec == 234000000
         assert states[7].log_time_ns == 10 ** 9 + 7 * 10 ** 6
         assert states[7].publish_time_ns == states[7].log_time_ns - 5
-        record = yaml.safe_load(reader.metadata_records()['rosbag2']['serialized_metadata'])
-        assert record['rosbag2_bagfile_information']['message_count'] == 5000
+        # Two rosbag2 records, bare mappings, as rosbag2 writes them: at open and at close.
+        opened, closed = [yaml.safe_load(record['serialized_metadata'])
+                          for record in reader.metadata_records()['rosbag2']]
+        assert opened['version'] == closed['version'] == 9
+        assert (opened['message_count'], closed['message_count']) == (0, 5000)
+        assert opened['starting_time']['nanoseconds_since_epoch'] == 2**63 - 1
         channel = next(c for c in reader.channels().values() if c.topic == '/joint_states')
         assert channel.message_encoding == 'cdr'
         assert yaml.safe_load(channel.metadata['offered_qos_profiles'])[0]['depth'] == 2000
@@ -283,3 +287,77 @@ def test_payload_matrix_declines_a_stream_of_several_sizes(tmp_path):
     with BagReader(str(tmp_path / 'mixed')) as reader:
         assert reader.payload_matrix('/joint_states') is None
         assert len(reader.payloads('/joint_states')) == 3
+
+
+GOLDEN = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), '..',
+                      'shared', 'fixtures', 'rosbag2')
+GOLDEN_WITH_RECORDS = [os.path.join(GOLDEN, 'rosbag2_cpp', 'test', 'rosbag2_cpp', 'bags', name)
+                       for name in ('only_topics.mcap', 'only_services.mcap',
+                                    'topics_and_services.mcap')]
+
+
+@pytest.mark.skipif(not os.path.isdir(GOLDEN), reason='../shared/fixtures/rosbag2 is absent')
+@pytest.mark.parametrize('golden', GOLDEN_WITH_RECORDS, ids=os.path.basename)
+def test_our_rosbag2_records_have_the_form_of_rosbag2s_own(golden, tmp_path):
+    """rosbag2's own bags: two bare-mapping records, at open and at close, in one key order."""
+    with BagReader(golden) as reader:
+        theirs = [yaml.safe_load(r['serialized_metadata'])
+                  for r in reader.metadata_records()['rosbag2']]
+        assert reader.custom_data() == {}  # theirs is `custom_data: ~`
+    _write(tmp_path / 'ours', count=10)
+    with BagReader(str(tmp_path / 'ours')) as reader:
+        ours = [yaml.safe_load(r['serialized_metadata'])
+                for r in reader.metadata_records()['rosbag2']]
+    assert len(ours) == len(theirs) == 2
+    for mine, their in zip(ours, theirs):
+        assert list(mine) == list(their)  # the same keys, in rosbag2's order
+        assert list(mine['files'][0]) == list(their['files'][0])
+    assert ours[0]['starting_time'] == theirs[0]['starting_time']  # int64 max before messages
+    assert ours[0]['message_count'] == theirs[0]['message_count'] == 0
+
+
+def test_a_bag_of_the_earlier_wrapped_record_form_is_still_read(tmp_path):
+    """Bags this package wrote before: the record under rosbag2_bagfile_information."""
+    from mcap.writer import Writer
+    path = tmp_path / 'old.mcap'
+    with open(path, 'wb') as stream:
+        writer = Writer(stream)
+        writer.start(profile='ros2', library='furuta_ros')
+        writer.add_metadata('furuta_ros', {'scenario': 'disturbed'})
+        wrapped = layout.dump_metadata(layout.bag_metadata('old.mcap', [], 0, 0,
+                                                           {'scenario': 'nominal'}))
+        writer.add_metadata('rosbag2', {'serialized_metadata': wrapped})
+        writer.finish()
+    with BagReader(str(path)) as reader:
+        assert reader.custom_data() == {'scenario': 'nominal'}
+
+
+def test_custom_data_written_by_rosbags_labels_the_analysis(tmp_path):
+    """A bag rosbags wrote, with --custom-data as ros2 bag record sets it: labels, offline run."""
+    import numpy as np
+    from furuta_ros.analysis.bags import analyze
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = store.types
+    bag = tmp_path / 'from_rosbags'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection('/joint_states', 'sensor_msgs/msg/JointState',
+                                           typestore=store)
+        for key, value in (('scenario', 'nominal'), ('controller', 'lqr'),
+                           ('reading', 'pendulum_length'), ('mode', 'lockstep')):
+            writer.set_custom_data(key, value)
+        for k in range(2001):
+            sec, nanosec = divmod(k * 10**6, 10**9)
+            msg = types['sensor_msgs/msg/JointState'](
+                header=types['std_msgs/msg/Header'](
+                    stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+                    frame_id=''),
+                name=['arm_joint', 'pendulum_joint'], position=np.array([0.0, 0.01]),
+                velocity=np.zeros(2), effort=np.zeros(2))
+            writer.write(connection, 10**9 + k * 10**6,
+                         store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+    (row,) = analyze(str(bag), str(tmp_path / 'analysis'), figures=False)
+    assert (row['scenario'], row['controller'], row['reading']) == (
+        'nominal', 'lqr', 'pendulum_length')
+    assert row['table'] == 'bag_lockstep' and row['max_deviation_from_offline_rad'] is not None

@@ -47,17 +47,6 @@ class BagRun:
         return ' / '.join(p for p in parts if p) or os.path.basename(self.bag)
 
 
-def _custom_data(reader):
-    records = reader.metadata_records()
-    if 'rosbag2' in records:
-        import yaml
-        text = records['rosbag2'].get('serialized_metadata', '')
-        info = (yaml.safe_load(text) or {}).get('rosbag2_bagfile_information', {})
-        if info.get('custom_data'):
-            return dict(info['custom_data'])
-    return dict(records.get('furuta_ros', {}))
-
-
 def _decode_each(bag, payloads):
     """Decode message by message (streams whose layout varies); rclpy's deserializer."""
     from rclpy.serialization import deserialize_message
@@ -118,7 +107,7 @@ def load_bag(bag):
         order = np.argsort(stamps, kind='stable')
         stamps, state, applied = stamps[order], state[order], applied[order]
         return BagRun(bag=bag, t=(stamps - stamps[0]) * 1e-9, state=state, applied=applied,
-                      custom=_custom_data(reader),
+                      custom=reader.custom_data(),
                       counts={t: c for t, (_, c) in reader.topics.items()})
 
 

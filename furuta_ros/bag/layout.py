@@ -5,8 +5,10 @@ Read from rosbag2's source (rosbag2_storage_mcap/src/mcap_storage.cpp, rosbag2_s
 and yaml.hpp): header profile ``ros2``; one schema per type, encoding ``ros2msg``; channels with
 message encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML of the offered profiles,
 policies as strings since metadata version 9) and ``topic_type_hash``; a Metadata record named
-``rosbag2`` whose ``serialized_metadata`` is the bag metadata as YAML; ``metadata.yaml`` with the
-same content under ``rosbag2_bagfile_information``, version 9.
+``rosbag2`` whose ``serialized_metadata`` is the bag metadata as a bare YAML mapping (``version:
+...``, as rosbag2 writes it at open and again at close: the bags of rosbag2's own tests in
+../shared/fixtures/rosbag2 hold two such records); ``metadata.yaml`` with the same content under
+``rosbag2_bagfile_information``, version 9.
 """
 
 import yaml
@@ -18,6 +20,7 @@ SCHEMA_ENCODING = 'ros2msg'
 MESSAGE_ENCODING = 'cdr'
 PROFILE = 'ros2'
 DURATION_INFINITE = {'sec': 9223372036, 'nsec': 854775807}
+TIME_MAX_NS = 2**63 - 1  # rosbag2's starting time before the first message
 HISTORY = ('system_default', 'keep_last', 'keep_all', 'unknown')
 RELIABILITY = ('system_default', 'reliable', 'best_effort', 'unknown', 'best_available')
 DURABILITY = ('system_default', 'transient_local', 'volatile', 'unknown', 'best_available')
@@ -80,6 +83,46 @@ def bag_metadata(relative_file, topics, start_ns, end_ns, custom_data=None):
         'custom_data': dict(custom_data or {}),
         'ros_distro': ROS_DISTRO,
     }
+
+
+def opening_metadata(relative_file, custom_data=None):
+    """Return the metadata of a bag just opened, as rosbag2 records it before any message."""
+    metadata = bag_metadata(relative_file, [], 0, 0, custom_data)
+    metadata['starting_time'] = {'nanoseconds_since_epoch': TIME_MAX_NS}
+    metadata['files'][0]['starting_time'] = {'nanoseconds_since_epoch': TIME_MAX_NS}
+    return metadata
+
+
+def dump_record(metadata):
+    """Return the ``serialized_metadata`` of the ``rosbag2`` Metadata record: the bare mapping."""
+    return yaml.safe_dump(metadata, sort_keys=False, default_flow_style=False)
+
+
+class MetadataError(ValueError):
+    """Bag metadata that is not a rosbag2 metadata mapping."""
+
+
+def parse_metadata(text, source):
+    """
+    Return the bag metadata in ``text``: metadata.yaml's form or the Metadata record's.
+
+    The record's form is the bare mapping; the form under ``rosbag2_bagfile_information`` is
+    metadata.yaml's, and the record's in bags this package wrote before it followed rosbag2.
+
+    :raises MetadataError: text that is not YAML, or not a mapping with a ``version``.
+    """
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None)
+        where = f' (line {mark.line + 1})' if mark is not None else ''
+        raise MetadataError(f'{source} is not valid YAML{where}') from None
+    if isinstance(document, dict) and isinstance(
+            document.get('rosbag2_bagfile_information'), dict):
+        document = document['rosbag2_bagfile_information']
+    if not isinstance(document, dict) or 'version' not in document:
+        raise MetadataError(f'{source} is not rosbag2 bag metadata (no version mapping)')
+    return document
 
 
 def dump_metadata(metadata):

@@ -11,7 +11,8 @@ import struct
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 import numpy as np
-import yaml
+
+from .layout import MetadataError, parse_metadata
 
 
 _OP_CHUNK, _OP_MESSAGE = 0x06, 0x05
@@ -48,6 +49,35 @@ class BagMessage:
     publish_time_ns: int
 
 
+def read_metadata_file(path):
+    """Return the bag metadata of a ``metadata.yaml``; BagError (one line) if it is not one."""
+    try:
+        with open(path, encoding='utf-8') as handle:
+            return parse_metadata(handle.read(), path)
+    except (MetadataError, UnicodeDecodeError) as error:
+        raise BagError(str(error) if isinstance(error, MetadataError)
+                       else f'{path} is not text') from None
+
+
+def custom_data_of(records):
+    """
+    Return the custom data of a file's Metadata records ({name: [metadata dict, ...]}).
+
+    From the last ``rosbag2`` record that carries any (rosbag2 writes one at open and one at
+    close), else from the ``furuta_ros`` record of bags this package wrote before.
+    """
+    for metadata in reversed(records.get('rosbag2', [])):
+        try:
+            info = parse_metadata(metadata.get('serialized_metadata', ''), 'the rosbag2 record')
+        except MetadataError:
+            continue
+        if isinstance(info.get('custom_data'), dict) and info['custom_data']:
+            return {str(k): str(v) for k, v in info['custom_data'].items()}
+    for metadata in reversed(records.get('furuta_ros', [])):
+        return dict(metadata)
+    return {}
+
+
 def mcap_path(bag):
     """Return the .mcap file of a bag directory (or the path itself if it is a file)."""
     if os.path.isfile(bag):
@@ -56,8 +86,7 @@ def mcap_path(bag):
         raise BagError(f'no bag at {bag}')
     metadata = os.path.join(bag, 'metadata.yaml')
     if os.path.isfile(metadata):
-        with open(metadata, encoding='utf-8') as handle:
-            info = (yaml.safe_load(handle) or {}).get('rosbag2_bagfile_information', {})
+        info = read_metadata_file(metadata)
         files = info.get('relative_file_paths') or []
         if files and os.path.isfile(os.path.join(bag, files[0])):
             return os.path.join(bag, files[0])
@@ -72,6 +101,9 @@ class BagReader:
 
     def __init__(self, bag):
         self.path = mcap_path(bag)
+        yaml_path = os.path.join(bag, 'metadata.yaml')
+        self.directory_metadata = read_metadata_file(yaml_path) if (
+            os.path.isdir(bag) and os.path.isfile(yaml_path)) else {}
         if os.path.getsize(self.path) == 0:
             raise BagError(f'{self.path} is empty')
         self._stream = open(self.path, 'rb')
@@ -96,8 +128,17 @@ class BagReader:
                                           counts.get(channel_id, 0))
 
     def metadata_records(self):
-        """Return {name: metadata dict} of the file's Metadata records."""
-        return {record.name: dict(record.metadata) for record in self._reader.iter_metadata()}
+        """Return {name: [metadata dict, ...]} of the file's Metadata records, in file order."""
+        records = {}
+        for record in self._reader.iter_metadata():
+            records.setdefault(record.name, []).append(dict(record.metadata))
+        return records
+
+    def custom_data(self):
+        """Return the bag's custom data (``ros2 bag record --custom-data``, or ours)."""
+        custom = self.directory_metadata.get('custom_data')
+        return custom_data_of(self.metadata_records()) or (
+            {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {})
 
     def channels(self):
         """Return the summary's channels by id."""

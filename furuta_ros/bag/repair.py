@@ -13,7 +13,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 import yaml
 
-from .reader import mcap_path
+from .reader import custom_data_of, mcap_path
 from .writer import BagWriter
 
 
@@ -26,25 +26,17 @@ def _records(path):
             return
 
 
-def _custom_data(record):
-    text = record.metadata.get('serialized_metadata', '')
-    info = (yaml.safe_load(text) or {}).get('rosbag2_bagfile_information', {})
-    return info.get('custom_data') or {}
-
-
 def _scan(path):
     """Return the schemas, channels and custom data of a file: its small records, one pass."""
-    schemas, channels, custom = {}, {}, {}
+    schemas, channels, metadata = {}, {}, {}
     for record in _records(path):
         if isinstance(record, Schema):
             schemas[record.id] = record
         elif isinstance(record, Channel):
             channels[record.id] = record
-        elif isinstance(record, Metadata) and record.name == 'furuta_ros':
-            custom = dict(record.metadata)
-        elif isinstance(record, Metadata) and record.name == 'rosbag2':
-            custom = _custom_data(record)
-    return schemas, channels, custom
+        elif isinstance(record, Metadata):
+            metadata.setdefault(record.name, []).append(dict(record.metadata))
+    return schemas, channels, custom_data_of(metadata)
 
 
 def repair(bag):

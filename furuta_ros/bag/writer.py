@@ -40,16 +40,14 @@ class BagWriter:
                               compression=CompressionType.NONE, index_types=IndexType.ALL,
                               use_chunking=True, use_statistics=True, use_summary_offsets=True)
         self._writer.start(profile=layout.PROFILE, library=LIBRARY)
-        if custom_data:
-            # Also at the start, where a SIGKILL cannot take it away (rosbag2's own Metadata
-            # record is written at close).
-            self._writer.add_metadata('furuta_ros', {str(k): str(v)
-                                                     for k, v in custom_data.items()})
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        # At open, as rosbag2 does: the custom data survive a recorder that is killed.
+        self._writer.add_metadata('rosbag2', {'serialized_metadata': layout.dump_record(
+            layout.opening_metadata(self.relative_file, self.custom_data))})
         self._schemas, self._channels, self.topics = {}, {}, {}
         self._sequence = {}
         self.start_ns, self.end_ns = None, None
         self.closed = False
-        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
 
     def add_topic(self, topic, type_name, qos_profiles=(), type_hash='', definition=None):
         """Register a topic (a channel, and its type's schema once); idempotent per topic."""
@@ -109,12 +107,12 @@ class BagWriter:
             return
         self.closed = True
         metadata = self.metadata()
-        serialized = layout.dump_metadata(metadata)
-        self._writer.add_metadata('rosbag2', {'serialized_metadata': serialized})
+        self._writer.add_metadata('rosbag2',
+                                  {'serialized_metadata': layout.dump_record(metadata)})
         self._writer.finish()
         self._stream.close()
         with open(os.path.join(self.bag_dir, 'metadata.yaml'), 'w', encoding='utf-8') as handle:
-            handle.write(serialized)
+            handle.write(layout.dump_metadata(metadata))
 
 
 class QueuedBagWriter:
