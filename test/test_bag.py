@@ -361,3 +361,78 @@ def test_custom_data_written_by_rosbags_labels_the_analysis(tmp_path):
     assert (row['scenario'], row['controller'], row['reading']) == (
         'nominal', 'lqr', 'pendulum_length')
     assert row['table'] == 'bag_lockstep' and row['max_deviation_from_offline_rad'] is not None
+
+
+def _bad_inputs(root):
+    """Build the bad inputs of issue 12 under ``root``; return {case: (path, words)}."""
+    import sqlite3
+    import zstandard
+    talker = os.path.join(GOLDEN, 'rosbag2_py', 'test', 'resources', 'mcap', 'talker',
+                          'talker.mcap')
+    good = open(talker, 'rb').read()
+    cases = {}
+
+    def bag_dir(name, files, metadata):
+        os.makedirs(root / name)
+        for file_name, data in files.items():
+            (root / name / file_name).write_bytes(data)
+        if metadata is not None:
+            (root / name / 'metadata.yaml').write_text(metadata)
+        return str(root / name)
+    os.makedirs(root / 'sqlite')
+    connection = sqlite3.connect(root / 'sqlite' / 'sqlite_0.db3')
+    connection.execute('CREATE TABLE topics (id INTEGER)')
+    connection.commit()
+    connection.close()
+    (root / 'sqlite' / 'metadata.yaml').write_text(
+        'rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: sqlite3\n'
+        '  relative_file_paths: [sqlite_0.db3]\n')
+    cases['sqlite3 bag'] = (str(root / 'sqlite'), 'sqlite3 bag')
+    cases['sqlite3 file'] = (str(root / 'sqlite' / 'sqlite_0.db3'), 'sqlite3 bag file')
+    compressed = zstandard.ZstdCompressor().compress(good)
+    cases['file-compressed bag'] = (bag_dir('zstd', {'zstd_0.mcap.zstd': compressed}, (
+        'rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n'
+        '  compression_format: zstd\n  compression_mode: file\n'
+        '  relative_file_paths: [zstd_0.mcap.zstd]\n')), 'compressed file by file')
+    (root / 'bag.mcap.zstd').write_bytes(compressed)
+    cases['.mcap.zstd file'] = (str(root / 'bag.mcap.zstd'), 'zstd-compressed')
+    (root / 'text.mcap').write_text('hello, this is text\n')
+    cases['text named .mcap'] = (str(root / 'text.mcap'), 'not an MCAP file')
+    for size in (5, 20):
+        (root / f'cut{size}.mcap').write_bytes(good[:size])
+    cases['cut to 5 bytes'] = (str(root / 'cut5.mcap'), 'cut short')
+    cases['cut to 20 bytes'] = (str(root / 'cut20.mcap'), 'truncated')
+    cases['invalid YAML'] = (bag_dir('badyaml', {'talker.mcap': good}, 'a: [b\n'),
+                             'not valid YAML')
+    cases['a YAML list'] = (bag_dir('listyaml', {'talker.mcap': good}, '- 1\n- 2\n'),
+                            'not rosbag2 bag metadata')
+    return cases
+
+
+@pytest.mark.skipif(not os.path.isdir(GOLDEN), reason='../shared/fixtures/rosbag2 is absent')
+@pytest.mark.parametrize('command', [['bag', 'info'], ['analyze', '--no-figures']])
+def test_every_bad_bag_is_one_line_and_exit_2(command, tmp_path, capsys):
+    from furuta_ros.cli import main
+    for case, (path, words) in _bad_inputs(tmp_path / 'inputs').items():
+        extra = ['--out', str(tmp_path / 'out')] if command[0] == 'analyze' else []
+        assert main(command + [path] + extra) == 2, case
+        captured = capsys.readouterr()
+        lines = captured.err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('error: ') and words in lines[0], (
+            case, captured.err)
+
+
+def test_a_corrupt_payload_in_a_varying_stream_is_one_line(tmp_path):
+    """The message-by-message decoder (rclpy's) meets bytes it cannot read: a BagError."""
+    from furuta_ros.analysis.bags import load_bag
+    writer = BagWriter(str(tmp_path / 'corrupt'))
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', QOS, HASH)
+    writer.write('/joint_states', serialize_message(_state(1)), 10**9)
+    longer = _state(2)
+    longer.name = ['arm_joint', 'pendulum_joint', 'extra']  # another size: per message
+    longer.position, longer.velocity, longer.effort = [0.0] * 3, [0.0] * 3, [0.0] * 3
+    writer.write('/joint_states', serialize_message(longer), 2 * 10**9)
+    writer.write('/joint_states', b'\x00\x01\x00\x00' + b'\xff' * 40, 3 * 10**9)
+    writer.close()
+    with pytest.raises(BagError, match='cannot be decoded'):
+        load_bag(str(tmp_path / 'corrupt'))

@@ -49,11 +49,16 @@ class BagRun:
 
 def _decode_each(bag, payloads):
     """Decode message by message (streams whose layout varies); rclpy's deserializer."""
+    from rclpy._rclpy_pybind11 import RMWError
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     stamps, states, applied = [], [], []
     for data in payloads:
-        msg = deserialize_message(data, JointState)
+        try:
+            msg = deserialize_message(data, JointState)
+        except RMWError:
+            raise BagError(f'{bag}: a {STATE_TOPIC} message of {len(data)} bytes cannot be '
+                           'decoded (corrupt data)') from None
         try:
             states.append(state_from_joint_state(msg.name, msg.position, msg.velocity))
         except InvalidMessage as error:

@@ -78,6 +78,40 @@ def custom_data_of(records):
     return {}
 
 
+def _check_storage(bag, info):
+    """Refuse, in one line, a bag whose metadata says it is not plain MCAP."""
+    storage = info.get('storage_identifier')
+    if storage and storage != 'mcap':
+        raise BagError(f'{bag} is a {storage} bag; furuta_ros reads MCAP bags: convert it '
+                       'with `ros2 bag convert`')
+    if info.get('compression_mode') == 'file':
+        raise BagError(f'{bag} is compressed file by file ({info.get("compression_format")}); '
+                       'convert it to an uncompressed bag with `ros2 bag convert`')
+
+
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+# What a file that is no MCAP often is: (its first bytes, what to tell the user).
+_NOT_MCAP = ((b'SQLite format 3\x00', 'an sqlite3 bag file; furuta_ros reads MCAP: convert '
+              'it with `ros2 bag convert`'),
+             (b'\x28\xb5\x2f\xfd', 'zstd-compressed; decompress it first (`zstd -d`)'))
+
+
+def check_magic(path):
+    """Raise BagError (one line) unless ``path`` starts as an MCAP file does."""
+    with open(path, 'rb') as handle:
+        start = handle.read(16)
+    if start.startswith(MCAP_MAGIC):
+        return
+    for prefix, what in _NOT_MCAP:
+        if start.startswith(prefix):
+            raise BagError(f'{path} is {what}')
+    if not start:
+        raise BagError(f'{path} is empty')
+    if MCAP_MAGIC.startswith(start):
+        raise BagError(f'{path} is cut short: {len(start)} bytes, less than an MCAP header')
+    raise BagError(f'{path} is not an MCAP file (it starts with {start[:8]!r})')
+
+
 def mcap_path(bag):
     """Return the .mcap file of a bag directory (or the path itself if it is a file)."""
     if os.path.isfile(bag):
@@ -87,6 +121,7 @@ def mcap_path(bag):
     metadata = os.path.join(bag, 'metadata.yaml')
     if os.path.isfile(metadata):
         info = read_metadata_file(metadata)
+        _check_storage(bag, info)
         files = info.get('relative_file_paths') or []
         if files and os.path.isfile(os.path.join(bag, files[0])):
             return os.path.join(bag, files[0])
@@ -104,14 +139,13 @@ class BagReader:
         yaml_path = os.path.join(bag, 'metadata.yaml')
         self.directory_metadata = read_metadata_file(yaml_path) if (
             os.path.isdir(bag) and os.path.isfile(yaml_path)) else {}
-        if os.path.getsize(self.path) == 0:
-            raise BagError(f'{self.path} is empty')
+        check_magic(self.path)
         self._stream = open(self.path, 'rb')
-        self._reader = make_reader(self._stream)
         try:
+            self._reader = make_reader(self._stream)
             self.header = self._reader.get_header()
             self.summary = self._reader.get_summary()
-        except (McapError, EOFError, ValueError) as error:
+        except (McapError, EOFError, ValueError, struct.error) as error:
             self.close()
             raise BagError(f'{self.path} is truncated or not MCAP ({error}); '
                            f'try `furuta-ros bag repair`') from None
