@@ -22,8 +22,20 @@ LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 
 
 def next_domain():
-    """Return the next test domain id: 1..19, clear of the supervisor's own range (20..99)."""
-    return next(_DOMAINS)
+    """
+    Return the next test domain id free at this moment: 1..19, clear of the supervisor's range.
+
+    Free means no lease holds it, so a second suite on the machine (another clone's CI) does
+    not hand the same id to a test that leases it strictly (run_scenario, run_graph).
+    """
+    for _ in range(19):
+        candidate = next(_DOMAINS)
+        try:
+            DomainLease(candidate).__enter__().__exit__()
+        except RuntimeError:
+            continue
+        return candidate
+    raise RuntimeError('every test domain 1..19 is leased')
 
 
 class Peer:
