@@ -46,12 +46,17 @@ def _analyze(args):
     from .analysis.bags import analyze
     from .bag.reader import BagError
     try:
-        rows = analyze(args.bag, args.out, figures=not args.no_figures)
+        rows = analyze(args.bag, args.out, figures=not args.no_figures,
+                       skip_damaged=args.skip_damaged)
     except BagError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
     print(f'analysed {len(rows)} bag(s): wrote {args.out}/report.md, results.json, CSV and '
           f'figures')
+    for row in rows:
+        if row['skipped'].get('chunks'):
+            print(f'warning: {row["bag"]}: skipped {row["skipped"]["chunks"]} damaged '
+                  f'chunk(s), {row["skipped"]["messages"]} message(s)', file=sys.stderr)
     return 0
 
 
@@ -137,6 +142,9 @@ def build_parser():
     analyze.add_argument('bag', help='a bag directory, .mcap file, or a directory of bags')
     analyze.add_argument('--out', default='out/analysis', help='output directory')
     analyze.add_argument('--no-figures', action='store_true')
+    analyze.add_argument('--skip-damaged', action='store_true',
+                         help='leave out chunks whose CRC fails, and report how many, instead '
+                              'of refusing the bag')
     analyze.set_defaults(handler=_analyze)
 
     bag = commands.add_parser('bag', help='inspect or repair an MCAP bag',

@@ -436,3 +436,36 @@ def test_a_corrupt_payload_in_a_varying_stream_is_one_line(tmp_path):
     writer.close()
     with pytest.raises(BagError, match='cannot be decoded'):
         load_bag(str(tmp_path / 'corrupt'))
+
+
+def _flip_one_state_bit(bag_dir):
+    """Flip one bit of one JointState's position in the bag's second chunk; return its file."""
+    path = bag_dir / f'{bag_dir.name}_0.mcap'
+    with open(path, 'rb') as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda ci: ci.chunk_start_offset)
+    data = bytearray(path.read_bytes())
+    marker = data.index(b'pendulum_joint', chunks[1].chunk_start_offset)
+    data[marker + 40] ^= 0x10  # inside the positions that follow the names
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_a_flipped_bit_is_refused_by_chunk_or_skipped_and_counted_when_asked(tmp_path, capsys):
+    from furuta_ros.analysis.bags import analyze
+    from furuta_ros.cli import main
+    bag = tmp_path / 'flipped'
+    _write(bag, count=8000)  # several 768 KiB chunks
+    _flip_one_state_bit(bag)
+    with pytest.raises(BagError, match='fails its CRC'):
+        analyze(str(bag), str(tmp_path / 'refused'), figures=False)
+    with BagReader(str(bag)) as reader:  # the mcap library's path checks CRCs too
+        with pytest.raises(BagError, match='corrupt data'):
+            list(reader.messages(['/joint_states']))
+    (row,) = analyze(str(bag), str(tmp_path / 'skipped'), figures=False, skip_damaged=True)
+    assert row['skipped']['chunks'] == 1 and 0 < row['skipped']['messages'] < 16000
+    report = (tmp_path / 'skipped' / 'report.md').read_text()
+    assert 'failed their CRC' in report
+    assert main(['analyze', str(bag), '--out', str(tmp_path / 'cli'), '--no-figures',
+                 '--skip-damaged']) == 0
+    assert 'skipped 1 damaged chunk(s)' in capsys.readouterr().err

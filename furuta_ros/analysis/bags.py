@@ -33,6 +33,7 @@ class BagRun:
     applied: np.ndarray
     custom: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
+    skipped: dict = field(default_factory=dict)  # damaged chunks left out, and their messages
 
     @property
     def u(self):
@@ -91,9 +92,14 @@ def _decode_all(bag, payloads):
     return stamps, state, applied
 
 
-def load_bag(bag):
-    """Read a bag's /joint_states into a BagRun; BagError for what a bag must have."""
-    with BagReader(bag) as reader:
+def load_bag(bag, skip_damaged=False):
+    """
+    Read a bag's /joint_states into a BagRun; BagError for what a bag must have.
+
+    :param skip_damaged: leave out chunks whose CRC fails (counted in ``BagRun.skipped``)
+        instead of refusing the bag.
+    """
+    with BagReader(bag, skip_damaged=skip_damaged) as reader:
         if STATE_TOPIC not in reader.topics:
             raise BagError(f'{bag} has no {STATE_TOPIC} (topics: {sorted(reader.topics)})')
         type_name = reader.topics[STATE_TOPIC][0]
@@ -113,7 +119,8 @@ def load_bag(bag):
         stamps, state, applied = stamps[order], state[order], applied[order]
         return BagRun(bag=bag, t=(stamps - stamps[0]) * 1e-9, state=state, applied=applied,
                       custom=reader.custom_data(),
-                      counts={t: c for t, (_, c) in reader.topics.items()})
+                      counts={t: c for t, (_, c) in reader.topics.items()},
+                      skipped=dict(reader.skipped))
 
 
 def run_metrics(run):
@@ -162,13 +169,18 @@ def write_csv(run, path):
             writer.writerow([f'{v:.9g}' for v in row])
 
 
-def analyze(path, out_dir, figures=True):
-    """Analyse every bag at ``path``; write report.md, results.json, CSV and figures."""
+def analyze(path, out_dir, figures=True, skip_damaged=False):
+    """
+    Analyse every bag at ``path``; write report.md, results.json, CSV and figures.
+
+    A bag with a damaged chunk is refused (BagError) unless ``skip_damaged``; then what was
+    skipped is in each row (``skipped``) and in the report.
+    """
     from .experiments import PAPER
     os.makedirs(out_dir, exist_ok=True)
     rows, sections, summary = [], [], []
     for bag in find_bags(path):
-        run = load_bag(bag)
+        run = load_bag(bag, skip_damaged)
         name = os.path.basename(os.path.normpath(bag))
         fell, fall_time, metrics = run_metrics(run)
         offline = offline_counterpart(run)
@@ -177,7 +189,7 @@ def analyze(path, out_dir, figures=True):
                'scenario': run.custom.get('scenario'), 'reading': run.custom.get('reading'),
                'controller': run.custom.get('controller'), 'hidden_neurons': None,
                'init': None, **metrics, 'fell': fell, 'fall_time_s': fall_time,
-               'bag': bag, 'messages': run.counts}
+               'bag': bag, 'messages': run.counts, 'skipped': run.skipped}
         deviation = None
         if offline is not None:
             _, result = offline
@@ -229,6 +241,9 @@ def _section(name, run, row, offline_row, paper, figures):
     lines = [f'## {name}: {run.label()}', '',
              f'{len(run.t)} states over {run.t[-1]:.3f} s; messages: '
              + ', '.join(f'{t} {c}' for t, c in sorted(run.counts.items())), '']
+    if run.skipped.get('chunks'):
+        lines.append(f'**Damaged:** {run.skipped["chunks"]} chunk(s) failed their CRC and were '
+                     f'skipped, with {run.skipped["messages"]} message(s).\n')
     if row['fell']:
         lines.append(f'The pendulum fell at {row["fall_time_s"]:.3f} s.\n')
     lines += ['| metric | bag | offline | paper |', '|---|---|---|---|']

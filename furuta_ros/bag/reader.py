@@ -7,6 +7,7 @@ Yields serialized CDR messages with their topic, type and times; decoding is the
 from dataclasses import dataclass
 import os
 import struct
+import zlib
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -32,6 +33,25 @@ def _pick_messages(records, channels, out):
         if opcode == _OP_MESSAGE and _U16(records, start)[0] in channels:
             out.append(records[start + 22:start + length])
         position = start + length
+
+
+def _decompressed(data, compression, size):
+    """Return a chunk's records, decompressed; ValueError for unknown or corrupt data."""
+    if compression == 'zstd':
+        import zstandard
+        try:
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        except zstandard.ZstdError as error:
+            raise ValueError(f'zstd: {error}') from None
+    if compression == 'lz4':
+        import lz4.frame
+        try:
+            return lz4.frame.decompress(data)
+        except RuntimeError as error:
+            raise ValueError(f'lz4: {error}') from None
+    if compression:
+        raise ValueError(f'unknown chunk compression {compression!r}')
+    return data
 
 
 class BagError(ValueError):
@@ -134,15 +154,18 @@ def mcap_path(bag):
 class BagReader:
     """Read a bag directory or .mcap file; ``topics`` maps topic -> (type, message count)."""
 
-    def __init__(self, bag):
+    def __init__(self, bag, skip_damaged=False):
         self.path = mcap_path(bag)
+        # A chunk whose CRC fails is refused, or, when asked, skipped and counted here.
+        self.skip_damaged = skip_damaged
+        self.skipped = {'chunks': 0, 'messages': 0}
         yaml_path = os.path.join(bag, 'metadata.yaml')
         self.directory_metadata = read_metadata_file(yaml_path) if (
             os.path.isdir(bag) and os.path.isfile(yaml_path)) else {}
         check_magic(self.path)
         self._stream = open(self.path, 'rb')
         try:
-            self._reader = make_reader(self._stream)
+            self._reader = make_reader(self._stream, validate_crcs=True)
             self.header = self._reader.get_header()
             self.summary = self._reader.get_summary()
         except (McapError, EOFError, ValueError, struct.error) as error:
@@ -191,8 +214,9 @@ class BagReader:
                     topics=list(wanted) if wanted else None, log_time_order=log_time_order):
                 yield BagMessage(channel.topic, schema.name if schema else '', message.data,
                                  message.log_time, message.publish_time)
-        except (McapError, EOFError) as error:
-            raise BagError(f'{self.path}: {error}') from None
+        except (McapError, EOFError, struct.error, ValueError) as error:
+            # ValueError: the mcap library's CRCValidationError, among others.
+            raise BagError(f'{self.path}: {error} (corrupt data)') from None
 
     def payloads(self, topic):
         """
@@ -231,8 +255,11 @@ class BagReader:
                        for c in channels if c in index.message_index_offsets]
             if not offsets:
                 continue  # no message of this topic in this chunk
+            records = self._chunk_records(index)
+            if not records:
+                continue  # a damaged chunk, skipped as asked
             starts = np.sort(np.concatenate(offsets))
-            records = np.frombuffer(self._chunk_records(index), dtype=np.uint8)
+            records = np.frombuffer(records, dtype=np.uint8)
             length_bytes = records[starts[:, None] + 1 + np.arange(8)]
             lengths = length_bytes.copy().view('<u8')[:, 0]
             if np.any(lengths != lengths[0]) or (blocks and lengths[0] != blocks[0].shape[1]
@@ -262,21 +289,36 @@ class BagReader:
         body = self._stream.read(_U64(head, 1)[0])
         # Chunk: start, end (u64), uncompressed size (u64), crc (u32), compression (string),
         # records (u64-prefixed bytes).
-        name_length = _U32(body, 28)[0]
-        compression = body[32:32 + name_length].decode()
-        offset = 32 + name_length
-        size = _U64(body, offset)[0]
-        records = body[offset + 8:offset + 8 + size]
-        if compression == 'zstd':
-            import zstandard
-            records = zstandard.ZstdDecompressor().decompress(
-                records, max_output_size=_U64(body, 16)[0])
-        elif compression == 'lz4':
-            import lz4.frame
-            records = lz4.frame.decompress(records)
-        elif compression:
-            raise BagError(f'{self.path}: unknown chunk compression {compression!r}')
+        try:
+            name_length = _U32(body, 28)[0]
+            compression = body[32:32 + name_length].decode()
+            offset = 32 + name_length
+            size = _U64(body, offset)[0]
+            records = _decompressed(body[offset + 8:offset + 8 + size], compression,
+                                    _U64(body, 16)[0])
+        except (struct.error, UnicodeDecodeError, ValueError) as error:
+            return self._damaged(index, f'unreadable ({error})')
+        crc = _U32(body, 24)[0]  # 0: written without one (rosbag2's default, noChunkCRC)
+        if crc and zlib.crc32(records) != crc:
+            return self._damaged(index, 'fails its CRC')
         return records
+
+    def _damaged(self, index, what):
+        """Refuse a damaged chunk by its offset, or count it and return no records."""
+        if not self.skip_damaged:
+            raise BagError(f'{self.path}: the chunk at byte {index.chunk_start_offset} {what} '
+                           '(corrupt data); analyse the rest with --skip-damaged')
+        self.skipped['chunks'] += 1
+        self.skipped['messages'] += sum(
+            self._entry_count(offset) for offset in index.message_index_offsets.values())
+        return b''
+
+    def _entry_count(self, file_offset):
+        """Return the number of messages one MessageIndex record lists."""
+        self._stream.seek(file_offset)
+        head = self._stream.read(9)
+        body = self._stream.read(_U64(head, 1)[0])
+        return _U32(body, 2)[0] // 16
 
     def close(self):
         """Close the file."""
