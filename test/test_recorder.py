@@ -35,6 +35,9 @@ def recorded(tmp_path_factory):
 def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(recorded):
     bag, result = recorded
     assert all(code == 0 for code in result.exit_codes.values()), result.logs
+    # It closed itself once the states stopped, though the controller's /diagnostics went on:
+    # not stopped by the supervisor 60 s later.
+    assert 'idle for 3 s: closing' in result.logs['recorder'], result.logs['recorder']
     with BagReader(str(bag)) as reader:
         counts = {topic: count for topic, (_, count) in reader.topics.items()}
         assert set(counts) == CONTRACT

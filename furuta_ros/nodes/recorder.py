@@ -103,7 +103,7 @@ class Recorder(Node):
                 ('chunk_size_kib', 768, 'MCAP chunk size (rosbag2 default 768 KiB); what a '
                                         'SIGKILL can lose at most'),
                 ('stop_after_idle_s', 0.0, 'close the bag and exit once the first topic of '
-                                           '`topics` has started and no message has arrived '
+                                           '`topics` has started and then had no message '
                                            'for this long (wall time); 0: never'),
                 ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
                                       '(furuta-ros run writes scenario, controller, mode, '
@@ -148,10 +148,9 @@ class Recorder(Node):
             else:
                 self._pending.append(topic)
         self.stop_after_idle_s = stop_after_idle_s
-        self._last_message = None
+        self._last_main = None  # when the main topic's newest message was taken
         self._finished = False
         self._main_topic = values['topics'][0] if values['topics'] else None
-        self._armed = False
         self.get_logger().info(f'recording {len(values["topics"])} topics into {self.output}')
 
     def _subscribe(self, topic, type_name, qos):
@@ -164,10 +163,11 @@ class Recorder(Node):
         self._drained.sort(key=lambda entry: entry[0] == '/clock')
 
     def finished(self):
-        """Return True once idle for stop_after_idle_s after the main stream has started."""
-        # Armed by the first topic only: a plant's diagnostics arrive before its loop starts.
-        if self.stop_after_idle_s > 0.0 and self._armed and self._last_message is not None and (
-                time.monotonic() - self._last_message > self.stop_after_idle_s):
+        """Return True once the main stream has started, then stopped for stop_after_idle_s."""
+        # The main topic's messages only: /diagnostics go on at 1 Hz from nodes that outlive
+        # the plant, and the controller's last command follows the last state within ms.
+        if self.stop_after_idle_s > 0.0 and self._last_main is not None and (
+                time.monotonic() - self._last_main > self.stop_after_idle_s):
             if not self._finished:
                 self._finished = True
                 self.get_logger().info(f'idle for {self.stop_after_idle_s:g} s: closing')
@@ -231,12 +231,11 @@ class Recorder(Node):
                  else _received_ns(info), info.get('source_timestamp'))
                 for data, info in messages])
             self.counts[topic] += len(messages)
-            self._armed = self._armed or topic == self._main_topic
+            if topic == self._main_topic:
+                self._last_main = time.monotonic()
         # A message taken next time arrived after its topic was drained in this batch, so after
         # every clock but this batch's and the one before them.
         del self._clock_history[:max(earlier_clocks - 1, 0)]
-        if count:
-            self._last_message = time.monotonic()
         return count
 
     @staticmethod
