@@ -62,12 +62,13 @@ def _analyze(args):
 
 def _bag(args):
     from .bag.reader import BagError, BagReader
-    if args.action == 'repair':
-        from .bag.repair import repair
-        count, path = repair(args.bag)
-        print(f'repaired {path}: {count} messages recovered (original kept as {path}.orig)')
-        return 0
     try:
+        if args.action == 'repair':
+            from .bag.repair import repair
+            count, dropped, path = repair(args.bag)
+            print(f'repaired {path}: {count} messages recovered, {dropped} damaged chunk(s) '
+                  f'dropped (original kept as {path}.orig)')
+            return 0
         with BagReader(args.bag) as reader:
             print(f'{reader.path}: profile {reader.header.profile!r}, '
                   f'{reader.summary.statistics.message_count} messages')

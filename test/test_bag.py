@@ -204,7 +204,7 @@ def test_a_hard_killed_bag_is_readable_after_repair(tmp_path):
     with pytest.raises(BagError, match='repair'):
         BagReader(str(bag))
     from furuta_ros.bag.repair import repair
-    recovered, path = repair(str(bag))
+    recovered, _, path = repair(str(bag))
     assert recovered >= 4000  # every complete chunk (64 KiB ~ 800 states)
     with BagReader(str(bag)) as reader:
         positions = [deserialize_message(m.data, JointState).position[0]
@@ -231,7 +231,7 @@ os._exit(0)
 _REPAIR_PEAK = """
 import resource, sys
 from furuta_ros.bag.repair import repair
-count, _ = repair(sys.argv[1])
+count, _, _ = repair(sys.argv[1])
 print(count, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
@@ -469,3 +469,78 @@ def test_a_flipped_bit_is_refused_by_chunk_or_skipped_and_counted_when_asked(tmp
     assert main(['analyze', str(bag), '--out', str(tmp_path / 'cli'), '--no-figures',
                  '--skip-damaged']) == 0
     assert 'skipped 1 damaged chunk(s)' in capsys.readouterr().err
+
+
+def _killed_bag(bag_dir, count=8000, damaged=False):
+    """Write a bag cut inside its last chunk (no summary); flip a bit in chunk 2 if damaged."""
+    writer = _write(bag_dir, count=count)
+    path = writer.path
+    if damaged:
+        _flip_one_state_bit(bag_dir)
+    with open(path, 'rb') as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda ci: ci.chunk_start_offset)
+    os.truncate(path, chunks[-1].chunk_start_offset + 100)  # inside the last chunk
+    os.remove(bag_dir / 'metadata.yaml')
+    return path, len(chunks)
+
+
+def test_repair_drops_a_damaged_chunk_keeps_the_true_original_and_can_run_twice(tmp_path):
+    from furuta_ros.bag.repair import repair
+    bag = tmp_path / 'killed'
+    path, chunks = _killed_bag(bag, damaged=True)
+    original = open(path, 'rb').read()
+    recovered, dropped, repaired = repair(str(bag))
+    assert dropped == 1 and repaired == path
+    with BagReader(str(bag)) as reader:  # every CRC of the repaired file holds
+        assert len(list(reader.messages())) == recovered
+    assert open(path + '.orig', 'rb').read() == original
+    # Again: it reads the true original, not its own output, and keeps the .orig as it was.
+    again = repair(str(bag))
+    assert again == (recovered, 1, path)
+    assert open(path + '.orig', 'rb').read() == original
+    assert sorted(os.listdir(bag)) == ['killed_0.mcap', 'killed_0.mcap.orig', 'metadata.yaml']
+
+
+@pytest.mark.parametrize('make, words', [
+    (lambda root: str(root / 'missing'), 'no bag at'),
+    (lambda root: (root / 'empty').mkdir() or str(root / 'empty'), 'holds no .mcap'),
+    (lambda root: (root / 'zero.mcap').write_bytes(b'') and str(root / 'zero.mcap')
+     or str(root / 'zero.mcap'), 'is empty'),
+    (lambda root: (root / 'text.mcap').write_text('hello\n') and str(root / 'text.mcap'),
+     'not an MCAP file'),
+    (lambda root: (root / 'header.mcap').write_bytes(b'\x89MCAP0\r\n' + b'\x01' * 12)
+     and str(root / 'header.mcap'), 'nothing to recover'),
+])
+def test_repair_refuses_what_it_cannot_repair_in_one_line_and_leaves_nothing(
+        make, words, tmp_path, capsys):
+    from furuta_ros.cli import main
+    root = tmp_path / 'inputs'
+    root.mkdir()
+    path = make(root)
+    before = sorted(os.listdir(root))
+    assert main(['bag', 'repair', path]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], lines
+    assert sorted(os.listdir(root)) == before  # no .orig, no stale workspace
+
+
+def test_repair_copies_corrupt_channel_metadata_verbatim(tmp_path):
+    from furuta_ros.bag.repair import repair
+    from mcap.writer import Writer
+    path = tmp_path / 'odd.mcap'
+    with open(path, 'wb') as stream:
+        writer = Writer(stream, use_chunking=False)  # records written as they come
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema('std_msgs/msg/Float64MultiArray', 'ros2msg', b'')
+        channel = writer.register_channel('/effort_controller/commands', 'cdr', schema,
+                                          {'offered_qos_profiles': '- [unclosed'})
+        writer.add_message(channel, 5, serialize_message(Float64MultiArray(data=[1.0])), 5)
+        stream.flush()  # killed: no summary, no footer
+        stream.write(b'\x00' * 3)
+    recovered, dropped, _ = repair(str(path))
+    assert (recovered, dropped) == (1, 0)
+    with BagReader(str(path)) as reader:
+        (channel,) = reader.channels().values()
+        assert channel.metadata['offered_qos_profiles'] == '- [unclosed'
+    assert not os.path.exists(tmp_path / 'metadata.yaml')  # a lone file: no metadata.yaml

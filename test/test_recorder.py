@@ -153,7 +153,7 @@ def test_after_sigkill_the_bag_is_repaired_to_its_last_complete_chunk(tmp_path):
     assert not os.path.exists(bag / 'metadata.yaml')
     with pytest.raises(BagError):
         BagReader(str(bag))
-    recovered, _ = repair(str(bag))
+    recovered, _, _ = repair(str(bag))
     assert recovered > 1000
     with BagReader(str(bag)) as reader:
         stamps = [deserialize_message(m.data, JointState).header.stamp

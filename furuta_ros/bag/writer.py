@@ -49,16 +49,22 @@ class BagWriter:
         self.start_ns, self.end_ns = None, None
         self.closed = False
 
-    def add_topic(self, topic, type_name, qos_profiles=(), type_hash='', definition=None):
-        """Register a topic (a channel, and its type's schema once); idempotent per topic."""
+    def add_topic(self, topic, type_name, qos_profiles=(), type_hash='', definition=None,
+                  qos_text=None):
+        """
+        Register a topic (a channel, and its type's schema once); idempotent per topic.
+
+        :param qos_text: the channel's ``offered_qos_profiles`` verbatim (a repair copies it),
+            instead of dumping ``qos_profiles``.
+        """
         if topic in self._channels:
             return self._channels[topic]
         if type_name not in self._schemas:
             text = definition if definition is not None else full_text(type_name)
             self._schemas[type_name] = self._writer.register_schema(
                 type_name, layout.SCHEMA_ENCODING, text.encode('utf-8'))
-        metadata = {'offered_qos_profiles': layout.dump_qos_profiles(qos_profiles),
-                    'topic_type_hash': type_hash}
+        metadata = {'offered_qos_profiles': qos_text if qos_text is not None
+                    else layout.dump_qos_profiles(qos_profiles), 'topic_type_hash': type_hash}
         channel = self._writer.register_channel(topic, layout.MESSAGE_ENCODING,
                                                 self._schemas[type_name], metadata)
         self._channels[topic] = channel
