@@ -70,8 +70,9 @@ def _bag(args):
                   f'dropped (original kept as {path}.orig)')
             return 0
         with BagReader(args.bag) as reader:
+            files = f', {len(reader.files)} files' if len(reader.files) > 1 else ''
             print(f'{reader.path}: profile {reader.header.profile!r}, '
-                  f'{reader.summary.statistics.message_count} messages')
+                  f'{reader.message_count} messages{files}')
             for topic, (type_name, count) in sorted(reader.topics.items()):
                 print(f'  {topic:<32} {type_name:<40} {count}')
     except BagError as error:

@@ -544,3 +544,67 @@ def test_repair_copies_corrupt_channel_metadata_verbatim(tmp_path):
         (channel,) = reader.channels().values()
         assert channel.metadata['offered_qos_profiles'] == '- [unclosed'
     assert not os.path.exists(tmp_path / 'metadata.yaml')  # a lone file: no metadata.yaml
+
+
+def _golden_bags():
+    """Return every bag of ../shared/fixtures/rosbag2: directories and lone .mcap files."""
+    bags = []
+    for root, dirs, files in os.walk(GOLDEN):
+        dirs.sort()
+        if 'metadata.yaml' in files or (files and all(f.endswith('.mcap') for f in files)
+                                        and 'multiple_files' in root):
+            bags.append(root)
+            dirs[:] = []
+        else:
+            bags += [os.path.join(root, f) for f in sorted(files) if f.endswith('.mcap')]
+    return bags
+
+
+@pytest.mark.skipif(not os.path.isdir(GOLDEN), reason='../shared/fixtures/rosbag2 is absent')
+def test_every_golden_bag_is_read_whole_and_refused_by_analyze_in_one_line(tmp_path, capsys):
+    """Counts per topic: rosbag2's own metadata.yaml where it wrote one, else every message."""
+    from furuta_ros.cli import main
+    bags = _golden_bags()
+    assert len(bags) == 8, bags  # 5 directories (one split in 5, one in 3), 3 lone files
+    for bag in bags:
+        with BagReader(bag) as reader:
+            counts = {topic: count for topic, (_, count) in reader.topics.items()}
+            iterated = {}
+            for message in reader.messages():
+                iterated[message.topic] = iterated.get(message.topic, 0) + 1
+            assert {t: c for t, c in counts.items() if c} == iterated, bag
+            if reader.directory_metadata:
+                theirs = {t['topic_metadata']['name']: t['message_count']
+                          for t in reader.directory_metadata['topics_with_message_count']}
+                assert counts == theirs, bag
+        assert main(['analyze', bag, '--out', str(tmp_path / 'out'), '--no-figures']) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and 'has no /joint_states' in lines[0], (bag, lines)
+
+
+def test_a_split_bag_is_analysed_whole(tmp_path):
+    """Two files listed in metadata.yaml, as rosbag2 splits a recording: every state."""
+    from furuta_ros.analysis.bags import load_bag
+    split = tmp_path / 'split'
+    split.mkdir()
+    files = []
+    for part, ks in enumerate((range(0, 5000), range(5000, 10001))):
+        writer = BagWriter(str(tmp_path / f'part{part}'), file_name=f'split_{part}.mcap')
+        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', QOS, HASH)
+        for k in ks:
+            writer.write('/joint_states', serialize_message(_state(k)), 10**9 + k * 10**6)
+        writer.close()
+        os.replace(writer.path, split / writer.relative_file)
+        files.append(writer.relative_file)
+    metadata = layout.bag_metadata(files[0], [], 0, 0)
+    metadata['relative_file_paths'] = files
+    (split / 'metadata.yaml').write_text(layout.dump_metadata(metadata))
+    run = load_bag(str(split))
+    assert len(run.t) == 10001 and run.counts['/joint_states'] == 10001
+    assert run.state[-1, 0] == pytest.approx(10.0)  # the last state of the second file
+    with BagReader(str(split)) as reader:
+        stamps = [m.log_time_ns for m in reader.messages(['/joint_states'])]
+    assert len(stamps) == 10001 and stamps == sorted(stamps)
+    os.remove(split / files[1])
+    with pytest.raises(BagError, match='1 of them missing'):
+        BagReader(str(split))

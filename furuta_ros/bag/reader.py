@@ -5,6 +5,7 @@ Yields serialized CDR messages with their topic, type and times; decoding is the
 """
 
 from dataclasses import dataclass
+import heapq
 import os
 import struct
 import zlib
@@ -132,36 +133,169 @@ def check_magic(path):
     raise BagError(f'{path} is not an MCAP file (it starts with {start[:8]!r})')
 
 
-def mcap_path(bag):
-    """Return the .mcap file of a bag directory (or the path itself if it is a file)."""
+def mcap_paths(bag):
+    """
+    Return the .mcap files of a bag, in order: a file itself; a directory's split files.
+
+    The order of ``relative_file_paths`` in metadata.yaml, as rosbag2 splits a recording; with
+    no metadata.yaml, the directory's .mcap files by their split number (``<name>_<n>.mcap``).
+    """
     if os.path.isfile(bag):
-        return bag
+        return [bag]
     if not os.path.isdir(bag):
         raise BagError(f'no bag at {bag}')
     metadata = os.path.join(bag, 'metadata.yaml')
     if os.path.isfile(metadata):
         info = read_metadata_file(metadata)
         _check_storage(bag, info)
-        files = info.get('relative_file_paths') or []
-        if files and os.path.isfile(os.path.join(bag, files[0])):
-            return os.path.join(bag, files[0])
-    found = sorted(f for f in os.listdir(bag) if f.endswith('.mcap'))
+        files = [os.path.join(bag, f) for f in info.get('relative_file_paths') or []]
+        missing = [f for f in files if not os.path.isfile(f)]
+        if files and missing:
+            raise BagError(f'{bag}: metadata.yaml lists {len(files)} files, '
+                           f'{len(missing)} of them missing ({os.path.basename(missing[0])})')
+        if files:
+            return files
+    found = sorted((f for f in os.listdir(bag) if f.endswith('.mcap')), key=_split_number)
     if not found:
         raise BagError(f'{bag} holds no .mcap file')
-    return os.path.join(bag, found[0])
+    return [os.path.join(bag, f) for f in found]
+
+
+def _split_number(name):
+    """Return a sort key: (the number after the last '_', the name) of a split file."""
+    stem = name[:-len('.mcap')]
+    tail = stem.rsplit('_', 1)[-1]
+    return (int(tail) if tail.isdigit() else -1, name)
+
+
+def mcap_path(bag):
+    """Return the first .mcap file of a bag directory (or the path itself if it is a file)."""
+    return mcap_paths(bag)[0]
 
 
 class BagReader:
-    """Read a bag directory or .mcap file; ``topics`` maps topic -> (type, message count)."""
+    """
+    Read a bag directory (one file or split into several) or one .mcap file.
+
+    ``topics`` maps topic -> (type, message count over every file); the messages of a split
+    bag come file after file, in the order rosbag2 wrote them.
+    """
 
     def __init__(self, bag, skip_damaged=False):
-        self.path = mcap_path(bag)
-        # A chunk whose CRC fails is refused, or, when asked, skipped and counted here.
-        self.skip_damaged = skip_damaged
-        self.skipped = {'chunks': 0, 'messages': 0}
+        paths = mcap_paths(bag)
+        self.path = paths[0] if len(paths) == 1 else bag
         yaml_path = os.path.join(bag, 'metadata.yaml')
         self.directory_metadata = read_metadata_file(yaml_path) if (
             os.path.isdir(bag) and os.path.isfile(yaml_path)) else {}
+        self.files = []
+        try:
+            for path in paths:
+                self.files.append(McapFile(path, skip_damaged))
+        except BagError:
+            self.close()
+            raise
+        self.header = self.files[0].header
+        self.topics = {}
+        for file in self.files:
+            for topic, (type_name, count) in file.topics.items():
+                known = self.topics.get(topic, (type_name, 0))
+                self.topics[topic] = (known[0] or type_name, known[1] + count)
+
+    @property
+    def message_count(self):
+        """Return the number of messages in every file (from their statistics)."""
+        return sum(f.summary.statistics.message_count for f in self.files
+                   if f.summary.statistics)
+
+    @property
+    def skipped(self):
+        """Return the damaged chunks skipped so far, and their messages, over every file."""
+        return {key: sum(f.skipped[key] for f in self.files) for key in ('chunks', 'messages')}
+
+    def metadata_records(self):
+        """Return {name: [metadata dict, ...]} of the Metadata records, file after file."""
+        records = {}
+        for file in self.files:
+            for name, entries in file.metadata_records().items():
+                records.setdefault(name, []).extend(entries)
+        return records
+
+    def custom_data(self):
+        """Return the bag's custom data (``ros2 bag record --custom-data``, or ours)."""
+        custom = self.directory_metadata.get('custom_data')
+        return custom_data_of(self.metadata_records()) or (
+            {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {})
+
+    def channels(self):
+        """Return the channels by id (the first file's where split files reuse an id)."""
+        channels = {}
+        for file in reversed(self.files):
+            channels.update(file.summary.channels)
+        return channels
+
+    def messages(self, topics=None, log_time_order=True):
+        """Yield BagMessages (in log-time order, or file order), optionally only of topics."""
+        if topics:
+            missing = sorted(set(topics) - set(self.topics))
+            if missing:
+                raise BagError(f'{self.path} has no topic {missing}; it has '
+                               f'{sorted(self.topics)}')
+        streams = [f.messages(topics, log_time_order) for f in self.files
+                   if not topics or set(topics) & set(f.topics)]
+        if log_time_order and len(streams) > 1:
+            yield from heapq.merge(*streams, key=lambda m: m.log_time_ns)
+        else:
+            for stream in streams:
+                yield from stream
+
+    def payloads(self, topic):
+        """Return the serialized messages of one topic, file after file, as a list of bytes."""
+        self._require(topic)
+        out = []
+        for file in self.files:
+            if topic in file.topics:
+                out.extend(file.payloads(topic))
+        return out
+
+    def payload_matrix(self, topic):
+        """Return one topic's messages as an (N, size) uint8 array over every file, or None."""
+        self._require(topic)
+        blocks = [f.payload_matrix(topic) for f in self.files if topic in f.topics]
+        if any(block is None for block in blocks):
+            return None
+        blocks = [block for block in blocks if len(block)]
+        if not blocks:
+            return np.zeros((0, 0), dtype=np.uint8)
+        if len({block.shape[1] for block in blocks}) > 1:
+            return None
+        return np.concatenate(blocks)
+
+    def _require(self, topic):
+        if topic not in self.topics:
+            raise BagError(f'{self.path} has no topic {topic!r}; it has {sorted(self.topics)}')
+
+    def close(self):
+        """Close every file."""
+        for file in self.files:
+            file.close()
+
+    def __enter__(self):
+        """Use as a context manager."""
+        return self
+
+    def __exit__(self, *_):
+        """Close on leaving the block."""
+        self.close()
+
+
+class McapFile:
+    """One .mcap file of a bag; ``topics`` maps topic -> (type, message count)."""
+
+    def __init__(self, path, skip_damaged=False):
+        self.path = path
+        # A chunk whose CRC fails is refused, or, when asked, skipped and counted here.
+        self.skip_damaged = skip_damaged
+        self.skipped = {'chunks': 0, 'messages': 0}
         check_magic(self.path)
         self._stream = open(self.path, 'rb')
         try:
@@ -190,12 +324,6 @@ class BagReader:
         for record in self._reader.iter_metadata():
             records.setdefault(record.name, []).append(dict(record.metadata))
         return records
-
-    def custom_data(self):
-        """Return the bag's custom data (``ros2 bag record --custom-data``, or ours)."""
-        custom = self.directory_metadata.get('custom_data')
-        return custom_data_of(self.metadata_records()) or (
-            {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {})
 
     def channels(self):
         """Return the summary's channels by id."""
@@ -323,11 +451,3 @@ class BagReader:
     def close(self):
         """Close the file."""
         self._stream.close()
-
-    def __enter__(self):
-        """Use as a context manager."""
-        return self
-
-    def __exit__(self, *_):
-        """Close on leaving the block."""
-        self.close()
