@@ -22,13 +22,17 @@ def _beyond_the_paper(args):
 def _experiment(args):
     if args.name in ('swingup', 'qube', 'robustness'):
         return _beyond_the_paper(args)
-    from .analysis.experiments import run_paper
+    from .analysis.experiments import RecordingLost, run_paper
     readings = args.readings or list(READINGS)
     unknown = sorted(set(readings) - set(READINGS))
     if unknown:
         raise SystemExit(f'unknown readings {unknown}; choose from {list(READINGS)}')
-    run_paper(args.out, readings=readings, figures=not args.no_figures,
-              graph_modes=tuple(args.graph or ()))
+    try:
+        run_paper(args.out, readings=readings, figures=not args.no_figures,
+                  graph_modes=tuple(args.graph or ()))
+    except RecordingLost as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 1
     return 0
 
 

@@ -608,3 +608,33 @@ def test_a_split_bag_is_analysed_whole(tmp_path):
     os.remove(split / files[1])
     with pytest.raises(BagError, match='1 of them missing'):
         BagReader(str(split))
+
+
+def test_a_stream_whose_stamps_are_all_equal_is_refused(tmp_path):
+    from furuta_ros.analysis.bags import load_bag
+    writer = BagWriter(str(tmp_path / 'unstamped'))
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', QOS, HASH)
+    for k in range(100):
+        msg = _state(k)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 0, 0
+        writer.write('/joint_states', serialize_message(msg), 10**9 + k * 10**6)
+    writer.close()
+    with pytest.raises(BagError, match='all have the stamp 0.000000000 s'):
+        load_bag(str(tmp_path / 'unstamped'))
+
+
+def test_the_writer_keeps_the_order_it_is_given_across_topics(tmp_path):
+    writer = BagWriter(str(tmp_path / 'ordered'))
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', QOS, HASH)
+    writer.add_topic('/effort_controller/commands', 'std_msgs/msg/Float64MultiArray', QOS, HASH)
+    entries = []
+    for k in range(3000):
+        entries.append(('/joint_states', serialize_message(_state(k)), 2 * k, None))
+        entries.append(('/effort_controller/commands',
+                        serialize_message(Float64MultiArray(data=[0.0])), 2 * k + 1, 2 * k))
+    writer.write_ordered(entries)
+    writer.close()
+    with BagReader(str(tmp_path / 'ordered')) as reader:
+        in_file = [(m.topic, m.log_time_ns) for m in reader.messages(log_time_order=False)]
+        assert reader.topics['/joint_states'][1] == 3000
+    assert in_file == [(topic, log) for topic, _, log, _ in entries]

@@ -65,6 +65,9 @@ def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(recorded):
         # As the graph reports it: DDS does not carry a writer's history depth to readers.
         assert offered[0]['reliability'] == 'reliable' and offered[0]['durability'] == 'volatile'
         assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
+        # In the file, across topics, in log-time order (as rosbag2 writes them).
+        in_file = [m.log_time_ns for m in reader.messages(log_time_order=False)]
+        assert len(in_file) == sum(counts.values()) and in_file == sorted(in_file)
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['version'] == 9 and info['message_count'] == sum(counts.values())
     assert info['custom_data']['controller'] == 'dual_ann'
@@ -110,6 +113,8 @@ def test_a_long_realtime_run_is_recorded_without_loss(tmp_path):
         counts = {topic: count for topic, (_, count) in reader.topics.items()}
         stamps = [deserialize_message(m.data, JointState).header.stamp
                   for m in reader.messages(['/joint_states'])]
+        in_file = [m.log_time_ns for m in reader.messages(log_time_order=False)]
+    assert in_file == sorted(in_file)  # log-time order in the file, across topics
     assert plant['published_states'] > 1000 * LONG_RUN_S
     assert counts['/joint_states'] == plant['published_states']
     assert counts['/effort_controller/commands'] == controller['published']
@@ -225,3 +230,21 @@ def test_timed_replay_keeps_the_recorded_timing_with_remapping(recorded, tmp_pat
     stamps = [(s.sec, s.nanosec) for _, s in logged]
     assert expected == stamps[len(stamps) - len(expected):]
     assert len(expected) > 1000
+
+
+def test_the_main_job_compares_what_was_recorded_with_what_the_nodes_published():
+    from furuta_ros.analysis.report import _published_recorded
+    from furuta_ros.tools.run import lost_messages, published_counts
+    logs = {'plant_simulator': '[INFO] [1.0] [plant_simulator]: done: periods=10000, '
+                               'published_states=10001, overruns=0',
+            'controller': '[INFO] [2.0] [controller]: done: published=10001 commands and '
+                          'internals, rejected=0 states'}
+    published = published_counts(logs)
+    assert published == {'/joint_states': 10001, '/effort_controller/commands': 10001,
+                         '/controller/internals': 10001}
+    recorded = dict(published, **{'/joint_states': 9986})
+    assert lost_messages(recorded, published) == {'/joint_states': (9986, 10001)}
+    assert lost_messages(published, published) == {}
+    row = {'published': published, 'bag_messages': recorded}
+    assert _published_recorded(row, '/joint_states') == '10001 / 9986 **lost**'
+    assert _published_recorded(row, '/effort_controller/commands') == '10001 / 10001'

@@ -115,6 +115,9 @@ def load_bag(bag, skip_damaged=False):
                 raise BagError(f'{bag}: {STATE_TOPIC} holds no messages')
             decoded = _decode_all(bag, payloads) or _decode_each(bag, payloads)
         stamps, state, applied = decoded
+        if len(stamps) > 1 and stamps.min() == stamps.max():
+            raise BagError(f'{bag}: its {len(stamps)} {STATE_TOPIC} messages all have the stamp '
+                           f'{stamps[0] * 1e-9:.9f} s: no time axis to analyse')
         order = np.argsort(stamps, kind='stable')
         stamps, state, applied = stamps[order], state[order], applied[order]
         return BagRun(bag=bag, t=(stamps - stamps[0]) * 1e-9, state=state, applied=applied,

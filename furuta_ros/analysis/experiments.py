@@ -157,6 +157,10 @@ def decay_rate(t, q1, t_start=2.0, t_end=10.0):
 GRAPH_SCENARIOS = (('table2', 'nominal'), ('table3', 'disturbed'))
 
 
+class RecordingLost(RuntimeError):
+    """A graph run's bag holds other than what its nodes published (the report is written)."""
+
+
 def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + EXTRA_CONTROLLERS):
     """
     Run Tables 2 and 3 of ``reading`` through the ROS 2 graph (one process per node).
@@ -164,7 +168,7 @@ def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + 
     :param modes: ``lockstep`` and/or ``realtime``.
     :return: rows (``table`` = graph_<mode>, the offline schema plus the graph's own fields).
     """
-    from ..tools.run import run_scenario
+    from ..tools.run import lost_messages, published_counts, run_scenario
     from .bags import load_bag, run_metrics
     rows = []
     jobs = [(mode, table, scenario, controller) for mode in modes
@@ -184,6 +188,7 @@ def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + 
                'reading': reading, 'controller': controller, 'hidden_neurons': None,
                'init': None, 'friction': False, **metrics, 'fell': fell,
                'fall_time_s': fall_time, 'bag': bag, 'bag_messages': recorded.counts,
+               'published': published_counts(run.graph.logs),
                'states': run.states, 'commands': run.commands,
                'missing_periods': run.missing_periods,
                'exit_codes': {k: int(v) for k, v in run.exit_codes.items()},
@@ -191,9 +196,12 @@ def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + 
                'served_fraction': run.plant_summary.get('served_fraction'),
                'latency_p50_s': run.plant_summary.get('latency_p50_s'),
                'loop_rate_hz': run.plant_summary.get('rate_hz')}
+        row['lost'] = lost_messages(recorded.counts, row['published'])
         rows.append(row)
         outcome = f'fell at {row["fall_time_s"]:.3f} s' if row['fell'] else (
             f'rms {row["rms_e1_deg"]:.3f} deg')
+        if row['lost'] or not row['published']:
+            outcome += f' LOST {row["lost"] or "(no published counts)"}'
         stream.write(f'[graph {index:2d}/{len(jobs)}] {mode} {scenario} {reading} '
                      f'{controller:<10} {outcome:<20} {time.perf_counter() - tic:5.1f} s\n')
         stream.flush()
@@ -245,6 +253,11 @@ def run_paper(out_dir, readings=READINGS, figures=True, stream=sys.stdout, graph
     write_report(rows, kept, readings, figure_files, os.path.join(out_dir, 'report.md'))
     stream.write(f'{len(rows)} runs in {time.perf_counter() - started:.1f} s; wrote '
                  f'{out_dir}/report.md, results.json and {len(figure_files)} figures\n')
+    lossy = [row['bag'] for row in rows if row['table'].startswith('graph_')
+             and (row['lost'] or not row['published'])]
+    if lossy:
+        raise RecordingLost(f'{len(lossy)} graph run(s) recorded other than what the nodes '
+                            f'published: {", ".join(lossy)} (report.md, "recorded")')
     return rows
 
 

@@ -322,9 +322,10 @@ def _graph_section(rows):
              'misses its 1 ms tick is applied one period late (zero-order hold), so the runs '
              'differ by the timing of this machine.', '',
              '| mode | scenario | controller | RMS e1 graph (deg) | RMS e1 offline (deg) | '
-             'deviation (rad) | states / commands | recorded states | served in time | '
+             'deviation (rad) | states / commands | states published / recorded | '
+             'commands published / recorded | served in time | '
              'loop rate (Hz) |',
-             '|---|---|---|---|---|---|---|---|---|---|']
+             '|---|---|---|---|---|---|---|---|---|---|---|']
     for row in graph:
         offline = select(rows, table=row['of_table'], reading=row['reading'],
                          controller=row['controller'])
@@ -334,10 +335,19 @@ def _graph_section(rows):
             f'| {row["table"][6:]} | {row["scenario"]} | {NAMES[row["controller"]]} | '
             f'{_cell([row], "rms_e1_deg")} | {_cell(offline, "rms_e1_deg")} | '
             f'{fmt(row["max_deviation_from_offline_rad"])} | {row["states"]} / '
-            f'{row["commands"]} | {row["bag_messages"].get("/joint_states", 0)} | '
+            f'{row["commands"]} | {_published_recorded(row, "/joint_states")} | '
+            f'{_published_recorded(row, "/effort_controller/commands")} | '
             f'{"-" if served is None else f"{100 * served:.1f} %"} | '
             f'{"-" if rate is None else f"{rate:.0f}"} |')
     return '\n'.join(lines) + '\n\n'
+
+
+def _published_recorded(row, topic):
+    """Return 'published / recorded' of one topic of a graph run, marked where they differ."""
+    published = row.get('published', {}).get(topic)
+    recorded = row['bag_messages'].get(topic, 0)
+    cell = f'{"-" if published is None else published} / {recorded}'
+    return cell if published == recorded else f'{cell} **lost**'
 
 
 def write_report(rows, kept, readings, figure_files, path):

@@ -102,6 +102,20 @@ class BagWriter:
         self.start_ns = first if self.start_ns is None else min(self.start_ns, first)
         self.end_ns = last if self.end_ns is None else max(self.end_ns, last)
 
+    def write_ordered(self, entries):
+        """Write serialized messages of any topics in the order given: (topic, data, log, pub)."""
+        add, channels, sequence, topics = (self._writer.add_message, self._channels,
+                                           self._sequence, self.topics)
+        for topic, data, log_time_ns, publish_time_ns in entries:
+            sequence[topic] += 1
+            add(channels[topic], log_time_ns, data,
+                publish_time_ns if publish_time_ns is not None else log_time_ns, sequence[topic])
+            topics[topic]['message_count'] += 1
+        if entries:
+            first, last = min(e[2] for e in entries), max(e[2] for e in entries)
+            self.start_ns = first if self.start_ns is None else min(self.start_ns, first)
+            self.end_ns = last if self.end_ns is None else max(self.end_ns, last)
+
     def metadata(self):
         """Return the bag metadata as it stands."""
         return layout.bag_metadata(self.relative_file, list(self.topics.values()),
@@ -144,6 +158,10 @@ class QueuedBagWriter:
         """Queue messages of one topic, (data, log time, publish time) each, in one hand-over."""
         self._queue.put(('messages', (topic, messages), None))
 
+    def write_ordered(self, entries):
+        """Queue messages of any topics, (topic, data, log, publish time) each, in order."""
+        self._queue.put(('ordered', (entries,), None))
+
     def _drain(self):
         # Polled, not woken per item: on the 2-vCPU machine a thread wake-up costs ~80 us;
         # waking the writer for each of the recorder's 600 hand-overs a second cost 4-5 % of a
@@ -165,6 +183,8 @@ class QueuedBagWriter:
                 self.bag.add_topic(*args, **kwargs)
             elif kind == 'messages':
                 self.bag.write_many(*args)
+            elif kind == 'ordered':
+                self.bag.write_ordered(*args)
             else:
                 self.bag.write(*args)
         except Exception as error:  # noqa: B902 - kept and raised by close()

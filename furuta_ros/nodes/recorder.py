@@ -19,6 +19,7 @@ cleanly; after a SIGKILL, ``furuta-ros bag repair`` recovers every complete chun
 import bisect
 from datetime import datetime
 import importlib
+import math
 import os
 import struct
 import time
@@ -149,6 +150,7 @@ class Recorder(Node):
                 self._pending.append(topic)
         self.stop_after_idle_s = stop_after_idle_s
         self._last_main = None  # when the main topic's newest message was taken
+        self._held = []  # (received ns, topic, data, log ns, publish ns) not yet written
         self._finished = False
         self._main_topic = values['topics'][0] if values['topics'] else None
         self.get_logger().info(f'recording {len(values["topics"])} topics into {self.output}')
@@ -206,7 +208,15 @@ class Recorder(Node):
                 next_discovery = time.monotonic() + self.discovery_period_s
 
     def _take_all(self, sim_time):
-        """Take every waiting message, write it with its log time; return how many."""
+        """
+        Take every waiting message; write, in receive order, those received before this batch.
+
+        A message received after the batch began may still wait in a reader drained earlier in
+        it, so it is held for the next batch: the file's messages stay in log-time order across
+        topics, as rosbag2 writes them (each topic's messages of one batch written together
+        broke that order at every batch).
+        """
+        watermark = time.time_ns()  # every message received before it is taken in this batch
         earlier_clocks = len(self._clock_history)
         # /clock is drained last: every message taken before it was received before every
         # /clock still waiting, so the clocks it may follow are all in the history by then.
@@ -226,17 +236,28 @@ class Recorder(Node):
                 self._register(topic, type_name)  # queued ahead of its messages
             # Log time = receive time: sim time under use_sim_time, else the middleware's own
             # receive stamp (what rosbag2 calls recv_timestamp).
-            self.writer.write_many(topic, [
-                (data, self._sim_log_time(_received_ns(info)) if sim_time
-                 else _received_ns(info), info.get('source_timestamp'))
-                for data, info in messages])
+            for data, info in messages:
+                received = _received_ns(info)
+                self._held.append((received, topic, data, self._sim_log_time(received)
+                                   if sim_time else received, info.get('source_timestamp')))
             self.counts[topic] += len(messages)
             if topic == self._main_topic:
                 self._last_main = time.monotonic()
         # A message taken next time arrived after its topic was drained in this batch, so after
         # every clock but this batch's and the one before them.
         del self._clock_history[:max(earlier_clocks - 1, 0)]
+        self._write_received_before(watermark)
         return count
+
+    def _write_received_before(self, limit_ns):
+        """Write the held messages received before ``limit_ns``, in receive order."""
+        if not self._held:
+            return
+        self._held.sort(key=lambda entry: entry[0])
+        split = bisect.bisect_left(self._held, limit_ns, key=lambda entry: entry[0])
+        ready, self._held = self._held[:split], self._held[split:]
+        if ready:
+            self.writer.write_ordered([entry[1:] for entry in ready])
 
     @staticmethod
     def _take(subscription):
@@ -268,6 +289,7 @@ class Recorder(Node):
         # writers have had acknowledged is in our readers' queues.
         while self._take_all(self._sim_time):
             pass
+        self._write_received_before(math.inf)
         self.writer.close()
         total = sum(self.counts.values())
         self.get_logger().info(f'closed {self.output}: {total} messages '

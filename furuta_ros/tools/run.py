@@ -113,6 +113,30 @@ def plant_summary(logs):
     return {k: float(v) for k, v in re.findall(r'(\w+)=([-+.\deE]+|inf|nan)', lines[-1])}
 
 
+def published_counts(logs):
+    """
+    Return what the nodes say they published, by topic, from their final ``done:`` lines.
+
+    The plant counts its states, the controller its commands and internals (one of each per
+    answered state): the numbers a lossless recording must hold.
+    """
+    counts = {}
+    plant = plant_summary(logs)
+    if 'published_states' in plant:
+        counts['/joint_states'] = int(plant['published_states'])
+    match = re.search(r'\[controller\]: done: published=(\d+) ', logs.get('controller', ''))
+    if match:
+        counts['/effort_controller/commands'] = int(match.group(1))
+        counts['/controller/internals'] = int(match.group(1))
+    return counts
+
+
+def lost_messages(recorded, published):
+    """Return {topic: (recorded, published)} for every topic recorded short of published."""
+    return {topic: (recorded.get(topic, 0), count) for topic, count in published.items()
+            if recorded.get(topic, 0) != count}
+
+
 def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                  reading=READINGS[0], friction=False, extra=None, stream=None, log_dir=None,
                  domain_id=None, record=None, motor=None, params_files=()):
