@@ -12,10 +12,14 @@ ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
 .PHONY: demo test bench bench-graph bench-bag bench-batch bench-flood lint clean
 
-$(STAMP): requirements.txt requirements-test.txt setup.py
+# test/mcap_js: Foxglove's MCAP and CDR readers under Node, an independent reader of the bags
+# (npm ci from its lock file; without npm the tests that use it skip).
+$(STAMP): requirements.txt requirements-test.txt setup.py test/mcap_js/package-lock.json
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet -r requirements-test.txt
 	$(PY) -m pip install --quiet --no-deps -e .
+	if command -v npm > /dev/null; then \
+	  npm ci --prefix test/mcap_js --no-audit --no-fund --loglevel=error; fi
 	touch $(STAMP)
 
 demo: $(STAMP)

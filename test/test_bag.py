@@ -638,3 +638,31 @@ def test_the_writer_keeps_the_order_it_is_given_across_topics(tmp_path):
         in_file = [(m.topic, m.log_time_ns) for m in reader.messages(log_time_order=False)]
         assert reader.topics['/joint_states'][1] == 3000
     assert in_file == [(topic, log) for topic, _, log, _ in entries]
+
+
+@pytest.mark.parametrize('limit', [{'max_file_bytes': 200_000},
+                                   {'max_file_duration_ns': 2 * 10**9}])
+def test_a_bag_split_by_size_or_duration_is_read_whole(limit, tmp_path):
+    """As ros2 bag record --max-bag-size / --max-bag-duration: files _0, _1, ... in order."""
+    from furuta_ros.analysis.bags import load_bag
+    bag = tmp_path / 'split'
+    writer = BagWriter(str(bag), chunk_size=64 * 1024, **limit)
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', QOS, HASH)
+    for k in range(8001):
+        writer.write('/joint_states', serialize_message(_state(k)), 10**9 + k * 10**6)
+    writer.close()
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    names = info['relative_file_paths']
+    assert len(names) > 2 and names == [f'split_{i}.mcap' for i in range(len(names))]
+    assert sorted(os.listdir(bag)) == sorted(names + ['metadata.yaml'])
+    assert sum(f['message_count'] for f in info['files']) == info['message_count'] == 8001
+    if 'max_file_duration_ns' in limit:
+        assert all(f['duration']['nanoseconds'] < 2 * 10**9 for f in info['files'])
+    else:
+        sizes = [os.path.getsize(bag / name) for name in names]
+        assert all(size < 200_000 + 2 * 64 * 1024 for size in sizes)
+    run = load_bag(str(bag))
+    assert len(run.t) == 8001 and run.t[-1] == pytest.approx(8.0)
+    for name in names:  # each file stands alone too, as rosbag2's do
+        with BagReader(str(bag / name)) as reader:
+            assert reader.topics['/joint_states'][1] > 0

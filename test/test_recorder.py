@@ -248,3 +248,60 @@ def test_the_main_job_compares_what_was_recorded_with_what_the_nodes_published()
     row = {'published': published, 'bag_messages': recorded}
     assert _published_recorded(row, '/joint_states') == '10001 / 9986 **lost**'
     assert _published_recorded(row, '/effort_controller/commands') == '10001 / 10001'
+
+
+MCAP_JS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'mcap_js')
+
+
+def _bag_states(bag):
+    """Return [(stamp ns, position, velocity, log ns)] of a bag's JointStates, through rclpy."""
+    with BagReader(str(bag)) as reader:
+        out = []
+        for message in reader.messages(['/joint_states']):
+            msg = deserialize_message(message.data, JointState)
+            out.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                        list(msg.position), list(msg.velocity), message.log_time_ns))
+        return out, {topic: count for topic, (_, count) in reader.topics.items()}
+
+
+@pytest.mark.skipif(not os.path.isdir(os.path.join(MCAP_JS, 'node_modules')),
+                    reason='test/mcap_js is not installed (npm ci, as make test does)')
+def test_foxglove_reads_the_recorded_bag_as_the_plant_published_it(recorded):
+    """@mcap/core and @foxglove/rosmsg2-serialization under Node: counts, stamps, values."""
+    import json
+    import subprocess
+    bag, result = recorded
+    (mcap,) = [str(bag / name) for name in os.listdir(bag) if name.endswith('.mcap')]
+    out = subprocess.run(['node', os.path.join(MCAP_JS, 'read_bag.mjs'), mcap],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    theirs = json.loads(out.stdout)
+    ours, counts = _bag_states(bag)
+    assert theirs['profile'] == 'ros2'
+    assert theirs['counts'] == {topic: count for topic, count in counts.items() if count}
+    decoded = [(s['sec'] * 10**9 + s['nanosec'], s['position'], s['velocity'],
+                int(s['log_time'])) for s in theirs['joint_states']]
+    assert sorted(decoded) == sorted(ours)
+    # What the plant published, as the supervisor received it over DDS: the same states.
+    published = {int(ns): tuple(state[:2]) for ns, state in zip(result.stamps_ns, result.state)}
+    assert len(published) == 6001
+    assert all(published[ns] == tuple(position) for ns, position, _, _ in decoded)
+
+
+def test_rosbags_reads_the_recorded_bag_as_the_plant_published_it(recorded):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    bag, result = recorded
+    ours, counts = _bag_states(bag)
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        theirs_counts = {c.topic: c.msgcount for c in reader.connections}
+        connections = [c for c in reader.connections if c.topic == '/joint_states']
+        theirs = []
+        for connection, log_ns, raw in reader.messages(connections=connections):
+            msg = reader.deserialize(raw, connection.msgtype)
+            theirs.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                           list(msg.position), list(msg.velocity), log_ns))
+    assert theirs_counts == counts
+    assert theirs == ours
+    published = {int(ns): tuple(state[:2]) for ns, state in zip(result.stamps_ns, result.state)}
+    assert all(published[ns] == tuple(position) for ns, position, _, _ in theirs)

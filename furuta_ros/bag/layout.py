@@ -49,16 +49,21 @@ def dump_qos_profiles(profiles):
         profiles) else ''
 
 
-def bag_metadata(relative_file, topics, start_ns, end_ns, custom_data=None):
+def bag_metadata(relative_file, topics, start_ns, end_ns, custom_data=None, files=None):
     """
     Return the bag metadata (the dict under ``rosbag2_bagfile_information``).
 
     :param topics: list of dicts with name, type, offered_qos_profiles (list), type_hash and
         message_count.
+    :param files: of a split bag, per file: path, start_ns, end_ns, message_count (else the one
+        ``relative_file`` holds everything).
     """
     count = sum(t['message_count'] for t in topics)
     duration = max(end_ns - start_ns, 0) if count else 0
     start = start_ns if count else 0
+    if files is None:
+        files = [{'path': relative_file, 'start_ns': start, 'end_ns': start + duration,
+                  'message_count': count}]
     return {
         'version': METADATA_VERSION,
         'storage_identifier': STORAGE_ID,
@@ -76,10 +81,11 @@ def bag_metadata(relative_file, topics, start_ns, end_ns, custom_data=None):
         } for t in topics],
         'compression_format': '',
         'compression_mode': '',
-        'relative_file_paths': [relative_file],
-        'files': [{'path': relative_file,
-                   'starting_time': {'nanoseconds_since_epoch': start},
-                   'duration': {'nanoseconds': duration}, 'message_count': count}],
+        'relative_file_paths': [f['path'] for f in files],
+        'files': [{'path': f['path'],
+                   'starting_time': {'nanoseconds_since_epoch': f['start_ns'] or 0},
+                   'duration': {'nanoseconds': (f['end_ns'] or 0) - (f['start_ns'] or 0)},
+                   'message_count': f['message_count']} for f in files],
         'custom_data': dict(custom_data or {}),
         'ros_distro': ROS_DISTRO,
     }

@@ -21,33 +21,50 @@ CHUNK_SIZE = 768 * 1024  # rosbag2_storage_mcap's default writer options
 
 class BagWriter:
     """
-    A bag directory ``bag_dir`` holding ``<name>_0.mcap`` and, once closed, ``metadata.yaml``.
+    A bag directory: ``<name>_0.mcap`` (``_1``, ... when it splits), then ``metadata.yaml``.
 
     :param bag_dir: created; it must not exist yet (rosbag2 refuses to overwrite a bag too).
-    :param file_name: the .mcap file's name; rosbag2's ``<bag name>_0.mcap`` by default.
+    :param file_name: the first .mcap file's name; rosbag2's ``<bag name>_0.mcap`` by default.
+    :param max_file_bytes: start the next file once the current one holds this many bytes, as
+        ``ros2 bag record --max-bag-size`` does (0: never; checked as chunks are written).
+    :param max_file_duration_ns: start the next file once a message is this much later than the
+        current file's first, as ``--max-bag-duration`` does (0: never).
     """
 
-    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, file_name=None, custom_data=None):
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, file_name=None, custom_data=None,
+                 max_file_bytes=0, max_file_duration_ns=0):
         if os.path.exists(bag_dir):
             raise FileExistsError(f'bag {bag_dir} exists already')
         os.makedirs(bag_dir)
         self.bag_dir = bag_dir
-        self.relative_file = file_name or (os.path.basename(os.path.normpath(bag_dir))
-                                           + '_0.mcap')
-        self.path = os.path.join(bag_dir, self.relative_file)
+        self.chunk_size = chunk_size
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        self.max_file_bytes, self.max_file_duration_ns = max_file_bytes, max_file_duration_ns
+        self._first_name = file_name
+        self.files = []  # per file: its relative path, first and last log time, message count
+        self.topics, self._topic_records, self._sequence = {}, {}, {}
+        self.start_ns, self.end_ns = None, None
+        self.closed = False
+        self._open_next_file()
+
+    def _open_next_file(self):
+        index = len(self.files)
+        self.relative_file = self._first_name if index == 0 and self._first_name else (
+            f'{os.path.basename(os.path.normpath(self.bag_dir))}_{index}.mcap')
+        self.path = os.path.join(self.bag_dir, self.relative_file)
         self._stream = open(self.path, 'wb')
-        self._writer = Writer(self._stream, chunk_size=chunk_size,
+        self._writer = Writer(self._stream, chunk_size=self.chunk_size,
                               compression=CompressionType.NONE, index_types=IndexType.ALL,
                               use_chunking=True, use_statistics=True, use_summary_offsets=True)
         self._writer.start(profile=layout.PROFILE, library=LIBRARY)
-        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         # At open, as rosbag2 does: the custom data survive a recorder that is killed.
         self._writer.add_metadata('rosbag2', {'serialized_metadata': layout.dump_record(
             layout.opening_metadata(self.relative_file, self.custom_data))})
-        self._schemas, self._channels, self.topics = {}, {}, {}
-        self._sequence = {}
-        self.start_ns, self.end_ns = None, None
-        self.closed = False
+        self.files.append({'path': self.relative_file, 'start_ns': None, 'end_ns': None,
+                           'message_count': 0})
+        self._schemas, self._channels = {}, {}
+        for topic, record in self._topic_records.items():  # every file has every channel
+            self._register(topic, *record)
 
     def add_topic(self, topic, type_name, qos_profiles=(), type_hash='', definition=None,
                   qos_text=None):
@@ -59,87 +76,98 @@ class BagWriter:
         """
         if topic in self._channels:
             return self._channels[topic]
-        if type_name not in self._schemas:
-            text = definition if definition is not None else full_text(type_name)
-            self._schemas[type_name] = self._writer.register_schema(
-                type_name, layout.SCHEMA_ENCODING, text.encode('utf-8'))
-        metadata = {'offered_qos_profiles': qos_text if qos_text is not None
-                    else layout.dump_qos_profiles(qos_profiles), 'topic_type_hash': type_hash}
-        channel = self._writer.register_channel(topic, layout.MESSAGE_ENCODING,
-                                                self._schemas[type_name], metadata)
-        self._channels[topic] = channel
+        text = definition if definition is not None else full_text(type_name)
+        qos = qos_text if qos_text is not None else layout.dump_qos_profiles(qos_profiles)
+        self._topic_records[topic] = (type_name, text, qos, type_hash)
         self._sequence[topic] = 0
         self.topics[topic] = {'name': topic, 'type': type_name,
                               'offered_qos_profiles': list(qos_profiles),
                               'type_hash': type_hash, 'message_count': 0}
-        return channel
+        return self._register(topic, *self._topic_records[topic])
+
+    def _register(self, topic, type_name, text, qos, type_hash):
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_schema(
+                type_name, layout.SCHEMA_ENCODING, text.encode('utf-8'))
+        self._channels[topic] = self._writer.register_channel(
+            topic, layout.MESSAGE_ENCODING, self._schemas[type_name],
+            {'offered_qos_profiles': qos, 'topic_type_hash': type_hash})
+        return self._channels[topic]
 
     def write(self, topic, data, log_time_ns, publish_time_ns=None):
         """Write one serialized message; log time = receive time (rosbag2's recv_timestamp)."""
+        self._add(topic, bytes(data), log_time_ns, publish_time_ns)
+
+    def write_many(self, topic, messages):
+        """Write serialized messages of one topic: (data, log time, publish time or None)."""
+        for data, log_time_ns, publish_time_ns in messages:
+            self._add(topic, data, log_time_ns, publish_time_ns)
+
+    def write_ordered(self, entries):
+        """Write serialized messages of any topics in the order given: (topic, data, log, pub)."""
+        for topic, data, log_time_ns, publish_time_ns in entries:
+            self._add(topic, data, log_time_ns, publish_time_ns)
+
+    def _add(self, topic, data, log_time_ns, publish_time_ns):
+        current = self.files[-1]
+        if (self.max_file_bytes or self.max_file_duration_ns) and current['message_count'] and (
+                self._due_split(current, log_time_ns)):
+            self._split()
+            current = self.files[-1]
         self._sequence[topic] += 1
-        self._writer.add_message(self._channels[topic], log_time_ns, bytes(data),
-                                 publish_time_ns if publish_time_ns is not None else log_time_ns,
+        self._writer.add_message(self._channels[topic], log_time_ns, data,
+                                 log_time_ns if publish_time_ns is None else publish_time_ns,
                                  self._sequence[topic])
         self.topics[topic]['message_count'] += 1
+        current['message_count'] += 1
+        if current['start_ns'] is None or log_time_ns < current['start_ns']:
+            current['start_ns'] = log_time_ns
+        if current['end_ns'] is None or log_time_ns > current['end_ns']:
+            current['end_ns'] = log_time_ns
         if self.start_ns is None or log_time_ns < self.start_ns:
             self.start_ns = log_time_ns
         if self.end_ns is None or log_time_ns > self.end_ns:
             self.end_ns = log_time_ns
 
-    def write_many(self, topic, messages):
-        """Write serialized messages of one topic: (data, log time, publish time or None)."""
-        if not messages:
-            return
-        channel, add = self._channels[topic], self._writer.add_message
-        sequence = self._sequence[topic]
-        for data, log_time_ns, publish_time_ns in messages:
-            sequence += 1
-            add(channel, log_time_ns, data,
-                publish_time_ns if publish_time_ns is not None else log_time_ns, sequence)
-        self._sequence[topic] = sequence
-        self.topics[topic]['message_count'] += len(messages)
-        first, last = min(m[1] for m in messages), max(m[1] for m in messages)
-        self.start_ns = first if self.start_ns is None else min(self.start_ns, first)
-        self.end_ns = last if self.end_ns is None else max(self.end_ns, last)
+    def _due_split(self, current, log_time_ns):
+        if self.max_file_bytes and self._stream.tell() >= self.max_file_bytes:
+            return True
+        return bool(self.max_file_duration_ns) and (
+            log_time_ns - current['start_ns'] >= self.max_file_duration_ns)
 
-    def write_ordered(self, entries):
-        """Write serialized messages of any topics in the order given: (topic, data, log, pub)."""
-        add, channels, sequence, topics = (self._writer.add_message, self._channels,
-                                           self._sequence, self.topics)
-        for topic, data, log_time_ns, publish_time_ns in entries:
-            sequence[topic] += 1
-            add(channels[topic], log_time_ns, data,
-                publish_time_ns if publish_time_ns is not None else log_time_ns, sequence[topic])
-            topics[topic]['message_count'] += 1
-        if entries:
-            first, last = min(e[2] for e in entries), max(e[2] for e in entries)
-            self.start_ns = first if self.start_ns is None else min(self.start_ns, first)
-            self.end_ns = last if self.end_ns is None else max(self.end_ns, last)
+    def _split(self):
+        """Close the current file, as it would be closed at the end, and open the next."""
+        self._finish_file()
+        self._open_next_file()
+
+    def _finish_file(self):
+        self._writer.add_metadata('rosbag2',
+                                  {'serialized_metadata': layout.dump_record(self.metadata())})
+        self._writer.finish()
+        self._stream.close()
 
     def metadata(self):
         """Return the bag metadata as it stands."""
         return layout.bag_metadata(self.relative_file, list(self.topics.values()),
-                                   self.start_ns or 0, self.end_ns or 0, self.custom_data)
+                                   self.start_ns or 0, self.end_ns or 0, self.custom_data,
+                                   files=self.files)
 
     def close(self):
         """Write the rosbag2 Metadata record, the summary, and metadata.yaml."""
         if self.closed:
             return
         self.closed = True
-        metadata = self.metadata()
-        self._writer.add_metadata('rosbag2',
-                                  {'serialized_metadata': layout.dump_record(metadata)})
-        self._writer.finish()
-        self._stream.close()
+        self._finish_file()
         with open(os.path.join(self.bag_dir, 'metadata.yaml'), 'w', encoding='utf-8') as handle:
-            handle.write(layout.dump_metadata(metadata))
+            handle.write(layout.dump_metadata(self.metadata()))
 
 
 class QueuedBagWriter:
     """A BagWriter on its own thread: ``add_topic`` and ``write`` only enqueue."""
 
-    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, custom_data=None, poll_period_s=0.05):
-        self.bag = BagWriter(bag_dir, chunk_size, custom_data=custom_data)
+    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, custom_data=None, poll_period_s=0.05,
+                 **split):
+        self.bag = BagWriter(bag_dir, chunk_size, custom_data=custom_data, **split)
         self.poll_period_s = poll_period_s
         self._queue = queue.SimpleQueue()
         self.error = None

@@ -106,6 +106,10 @@ class Recorder(Node):
                 ('stop_after_idle_s', 0.0, 'close the bag and exit once the first topic of '
                                            '`topics` has started and then had no message '
                                            'for this long (wall time); 0: never'),
+                ('max_bag_size_b', 0, 'split into a new .mcap file past this size, bytes '
+                                      '(ros2 bag record --max-bag-size); 0: never'),
+                ('max_bag_duration_s', 0.0, 'split into a new .mcap file past this much log '
+                                            'time, s (--max-bag-duration); 0: never'),
                 ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
                                       '(furuta-ros run writes scenario, controller, mode, '
                                       'reading)')):
@@ -129,8 +133,16 @@ class Recorder(Node):
             raise ParameterError(f'custom_data entries must be key=value, got {malformed}')
         custom = dict(entry.split('=', 1) for entry in values['custom_data'] if '=' in entry)
         stop_after_idle_s = require_float(values, 'stop_after_idle_s', 0.0, 3600.0)
+        # rosbag2's --max-bag-size and --max-bag-duration; 0: one file. The size is checked as
+        # chunks are written, so a file ends at most one chunk past it (rosbag2's mcap plugin
+        # takes 1024 bytes as its least split size).
+        max_bytes = require_int(values, 'max_bag_size_b', 0, 2**50)
+        if 0 < max_bytes < 1024:
+            raise ParameterError(f'max_bag_size_b must be 0 or at least 1024, got {max_bytes}')
+        max_duration_s = require_float(values, 'max_bag_duration_s', 0.0, 1e6)
         self.writer = QueuedBagWriter(self.output, chunk_size=1024 * chunk_kib,
-                                      custom_data=custom)
+                                      custom_data=custom, max_file_bytes=max_bytes,
+                                      max_file_duration_ns=int(max_duration_s * 1e9))
         self.counts = {}
         self._registered = set()
         self._pending = []
