@@ -305,3 +305,36 @@ def test_rosbags_reads_the_recorded_bag_as_the_plant_published_it(recorded):
     assert theirs == ours
     published = {int(ns): tuple(state[:2]) for ns, state in zip(result.stamps_ns, result.state)}
     assert all(published[ns] == tuple(position) for ns, position, _, _ in theirs)
+
+
+def test_a_recorder_stopped_for_3_s_in_a_lockstep_run_loses_nothing(tmp_path):
+    """
+    SIGSTOP, then SIGCONT: the lockstep plant's writer holds 10000 states for a lagging reader.
+
+    With the realtime depth of 2000 (1-1.5 s of a lockstep run) the recorder lost 1186 of the
+    8001 states; it also took the 3 s it was stopped for idleness and closed before taking
+    what waited for it.
+    """
+    bag = tmp_path / 'stalled'
+    with lease(next_domain()) as held:
+        graph = Graph(held.domain_id, str(tmp_path))
+        try:
+            recorder = graph.start('recorder', output=str(bag), stop_after_idle_s=3.0)
+            graph.start('controller')
+            plant = graph.start('plant_simulator', mode='lockstep', duration_s=8.0,
+                                wait_for_subscribers=2)
+            deadline = time.monotonic() + 30.0
+            while 'lockstep at' not in plant.log() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(1.0)
+            recorder.popen.send_signal(signal.SIGSTOP)
+            time.sleep(3.0)
+            recorder.popen.send_signal(signal.SIGCONT)
+            assert plant.popen.wait(timeout=60) == 0, plant.log()
+            assert recorder.popen.wait(timeout=30) == 0, recorder.log()
+        finally:
+            graph.stop()
+    published = done_summary(plant.log(), 'plant_simulator')['published_states']
+    with BagReader(str(bag)) as reader:
+        assert reader.topics['/joint_states'][1] == published == 8001
+        assert reader.topics['/clock'][1] == 8001

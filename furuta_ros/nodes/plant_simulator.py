@@ -132,7 +132,9 @@ class PlantSimulator(Node):
         self._last_step_ns = None  # start of the newest period integrated, plant time
         self.exit_code = 0
 
-        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.STATE_PUBLISHER)
+        self.state_pub = self.create_publisher(
+            JointState, STATE_TOPIC,
+            qos.STATE_PUBLISHER_LOCKSTEP if self.mode == 'lockstep' else qos.STATE_PUBLISHER)
         self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
                           if self.publish_clock else None)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)

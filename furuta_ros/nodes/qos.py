@@ -25,6 +25,12 @@ def keep_last(depth, reliability=_RELIABLE, durability=_VOLATILE):
 # the 1 kHz loop as KEEP_ALL would.
 STATE_PUBLISHER = keep_last(2000)
 
+# /joint_states from the lockstep plant: as deep as the recorder's reader (RECORD), since a
+# lockstep run goes on at 1.3-2 kHz of sim time while a stopped recorder takes nothing; 2000
+# covered 1-1.5 s of it (a recorder stopped for 3 s lost 1186 of 8001 states). KEEP_LAST, so
+# the loop never blocks; the depth costs memory only while a reader lags.
+STATE_PUBLISHER_LOCKSTEP = keep_last(10000)
+
 # The controller's subscription to /joint_states. RELIABLE (lockstep needs every state), depth
 # 1: a state that waits behind a newer one is stale for control, so the newest wins. With depth
 # 100 the controller answered every state of a backlog in turn after a stall of the machine,
@@ -61,9 +67,9 @@ REFERENCE = keep_last(5000, durability=_LATCHED)
 REFERENCE_CONTROL = keep_last(5000, durability=_LATCHED)
 
 # /clock in lockstep. RELIABLE writer (matches rclpy's BEST_EFFORT clock reader and a
-# recorder), deep like the state stream so a recorder loses no tick; the nodes' own clock
-# readers keep only the newest.
-CLOCK = keep_last(2000)
+# recorder), deep like the lockstep state stream so a recorder loses no tick; the nodes' own
+# clock readers keep only the newest.
+CLOCK = keep_last(10000)
 
 # Controller internals and loop statistics: RELIABLE for the recorder, a modest depth.
 SIGNALS = keep_last(2000)

@@ -210,8 +210,13 @@ class Recorder(Node):
     def drive(self, executor):
         """Drain the subscriptions every poll_period_s until shutdown or idle (runtime.spin)."""
         next_discovery = 0.0
-        while running(self) and not self.finished():
-            if not self._take_all(self._sim_time):
+        while running(self):
+            taken = self._take_all(self._sim_time)
+            # Idle is judged after a take: a recorder that was itself held up (a stopped
+            # process, a stall of the machine) first takes what waited for it.
+            if not taken and self.finished():
+                break
+            if not taken:
                 # The parameter services (ros2 param get /recorder ...) are served here; the
                 # subscriptions are not the executor's (_TakenHere).
                 executor.spin_once(timeout_sec=self.poll_period_s)
