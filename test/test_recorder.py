@@ -280,7 +280,8 @@ def test_foxglove_reads_the_recorded_bag_as_the_plant_published_it(recorded):
     assert theirs['profile'] == 'ros2'
     assert theirs['counts'] == {topic: count for topic, count in counts.items() if count}
     decoded = [(s['sec'] * 10**9 + s['nanosec'], s['position'], s['velocity'],
-                int(s['log_time'])) for s in theirs['joint_states']]
+                int(s['log_time'])) for s in theirs['joint_states']['/joint_states']]
+    assert len(theirs['joint_states']['/disturbance']) == counts['/disturbance']
     assert sorted(decoded) == sorted(ours)
     # What the plant published, as the supervisor received it over DDS: the same states.
     published = {int(ns): tuple(state[:2]) for ns, state in zip(result.stamps_ns, result.state)}

@@ -1,5 +1,5 @@
 // Read MCAP files with Foxglove's libraries, as Foxglove Studio does, and print JSON:
-// per topic the message count, and every sensor_msgs/JointState decoded from its schema.
+// per topic the message count, and per JointState topic every message decoded from its schema.
 //   node read_bag.mjs FILE.mcap [FILE.mcap ...]
 // Chunk CRCs are validated; any error ends the process with a message and exit code 1.
 import { open } from 'node:fs/promises';
@@ -19,7 +19,7 @@ function readable(handle, size) {
 }
 
 const counts = {};
-const jointStates = [];
+const jointStates = {};
 let profile = null;
 for (const path of process.argv.slice(2)) {
   const handle = await open(path, 'r');
@@ -41,10 +41,10 @@ for (const path of process.argv.slice(2)) {
     counts[topic] = (counts[topic] ?? 0) + 1;
     if (decoder?.type === 'sensor_msgs/msg/JointState') {
       const state = decoder.reader.readMessage(message.data);
-      jointStates.push({ log_time: message.logTime.toString(), sec: state.header.stamp.sec,
-                         nanosec: state.header.stamp.nanosec, name: state.name,
-                         position: Array.from(state.position),
-                         velocity: Array.from(state.velocity) });
+      (jointStates[topic] ??= []).push({
+        log_time: message.logTime.toString(), sec: state.header.stamp.sec,
+        nanosec: state.header.stamp.nanosec, name: state.name,
+        position: Array.from(state.position), velocity: Array.from(state.velocity) });
     }
   }
   await handle.close();
