@@ -666,3 +666,23 @@ def test_a_bag_split_by_size_or_duration_is_read_whole(limit, tmp_path):
     for name in names:  # each file stands alone too, as rosbag2's do
         with BagReader(str(bag / name)) as reader:
             assert reader.topics['/joint_states'][1] > 0
+
+
+def test_a_split_recording_killed_in_its_last_file_is_repaired_by_that_file(tmp_path):
+    from furuta_ros.bag.repair import repair
+    bag = tmp_path / 'killed_split'
+    writer = BagWriter(str(bag), chunk_size=64 * 1024, max_file_duration_ns=2 * 10**9)
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', QOS, HASH)
+    for k in range(7001):
+        writer.write('/joint_states', serialize_message(_state(k)), 10**9 + k * 10**6)
+    writer.close()
+    last = writer.path
+    os.truncate(last, os.path.getsize(last) // 2)  # killed inside its last file
+    os.remove(bag / 'metadata.yaml')  # written at close only
+    with pytest.raises(BagError, match=f'furuta-ros bag repair {last}'):
+        BagReader(str(bag))
+    recovered, _, _ = repair(last)
+    assert 0 < recovered < 1001
+    with BagReader(str(bag)) as reader:
+        assert len(reader.files) == 4
+        assert reader.topics['/joint_states'][1] == 6000 + recovered

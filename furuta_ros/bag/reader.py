@@ -305,11 +305,11 @@ class McapFile:
         except (McapError, EOFError, ValueError, struct.error) as error:
             self.close()
             raise BagError(f'{self.path} is truncated or not MCAP ({error}); '
-                           f'try `furuta-ros bag repair`') from None
+                           f'try `furuta-ros bag repair {self.path}`') from None
         if self.summary is None:
             self.close()
             raise BagError(f'{self.path} has no summary (a recording that was killed?); '
-                           f'try `furuta-ros bag repair`')
+                           f'try `furuta-ros bag repair {self.path}`')
         counts = self.summary.statistics.channel_message_counts if (
             self.summary.statistics) else {}
         self.topics = {}
