@@ -296,7 +296,7 @@ GOLDEN_WITH_RECORDS = [os.path.join(GOLDEN, 'rosbag2_cpp', 'test', 'rosbag2_cpp'
                                     'topics_and_services.mcap')]
 
 
-@pytest.mark.skipif(not os.path.isdir(GOLDEN), reason='../shared/fixtures/rosbag2 is absent')
+@pytest.mark.usefixtures('golden_bags')
 @pytest.mark.parametrize('golden', GOLDEN_WITH_RECORDS, ids=os.path.basename)
 def test_our_rosbag2_records_have_the_form_of_rosbag2s_own(golden, tmp_path):
     """rosbag2's own bags: two bare-mapping records, at open and at close, in one key order."""
@@ -363,6 +363,14 @@ def test_custom_data_written_by_rosbags_labels_the_analysis(tmp_path):
     assert row['table'] == 'bag_lockstep' and row['max_deviation_from_offline_rad'] is not None
 
 
+@pytest.fixture
+def golden_bags():
+    """Require ../shared/fixtures/rosbag2: a skip on a developer's machine, a failure in CI."""
+    if not os.path.isdir(GOLDEN):
+        from .ros2_tools import require
+        require(f'the golden bags are not at {GOLDEN}')
+
+
 def _bad_inputs(root):
     """Build the bad inputs of issue 12 under ``root``; return {case: (path, words)}."""
     import sqlite3
@@ -409,7 +417,7 @@ def _bad_inputs(root):
     return cases
 
 
-@pytest.mark.skipif(not os.path.isdir(GOLDEN), reason='../shared/fixtures/rosbag2 is absent')
+@pytest.mark.usefixtures('golden_bags')
 @pytest.mark.parametrize('command', [['bag', 'info'], ['analyze', '--no-figures']])
 def test_every_bad_bag_is_one_line_and_exit_2(command, tmp_path, capsys):
     from furuta_ros.cli import main
@@ -560,7 +568,7 @@ def _golden_bags():
     return bags
 
 
-@pytest.mark.skipif(not os.path.isdir(GOLDEN), reason='../shared/fixtures/rosbag2 is absent')
+@pytest.mark.usefixtures('golden_bags')
 def test_every_golden_bag_is_read_whole_and_refused_by_analyze_in_one_line(tmp_path, capsys):
     """Counts per topic: rosbag2's own metadata.yaml where it wrote one, else every message."""
     from furuta_ros.cli import main

@@ -264,12 +264,13 @@ def _bag_states(bag):
         return out, {topic: count for topic, (_, count) in reader.topics.items()}
 
 
-@pytest.mark.skipif(not os.path.isdir(os.path.join(MCAP_JS, 'node_modules')),
-                    reason='test/mcap_js is not installed (npm ci, as make test does)')
 def test_foxglove_reads_the_recorded_bag_as_the_plant_published_it(recorded):
     """@mcap/core and @foxglove/rosmsg2-serialization under Node: counts, stamps, values."""
     import json
     import subprocess
+    if not os.path.isdir(os.path.join(MCAP_JS, 'node_modules')):
+        from .ros2_tools import require
+        require('test/mcap_js is not installed (npm ci, as make test does where npm is)')
     bag, result = recorded
     (mcap,) = [str(bag / name) for name in os.listdir(bag) if name.endswith('.mcap')]
     out = subprocess.run(['node', os.path.join(MCAP_JS, 'read_bag.mjs'), mcap],

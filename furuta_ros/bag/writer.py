@@ -98,11 +98,6 @@ class BagWriter:
         """Write one serialized message; log time = receive time (rosbag2's recv_timestamp)."""
         self._add(topic, bytes(data), log_time_ns, publish_time_ns)
 
-    def write_many(self, topic, messages):
-        """Write serialized messages of one topic: (data, log time, publish time or None)."""
-        for data, log_time_ns, publish_time_ns in messages:
-            self._add(topic, data, log_time_ns, publish_time_ns)
-
     def write_ordered(self, entries):
         """Write serialized messages of any topics in the order given: (topic, data, log, pub)."""
         for topic, data, log_time_ns, publish_time_ns in entries:
@@ -182,10 +177,6 @@ class QueuedBagWriter:
         """Queue one message."""
         self._queue.put(('message', (topic, data, log_time_ns, publish_time_ns), None))
 
-    def write_many(self, topic, messages):
-        """Queue messages of one topic, (data, log time, publish time) each, in one hand-over."""
-        self._queue.put(('messages', (topic, messages), None))
-
     def write_ordered(self, entries):
         """Queue messages of any topics, (topic, data, log, publish time) each, in order."""
         self._queue.put(('ordered', (entries,), None))
@@ -209,8 +200,6 @@ class QueuedBagWriter:
         try:
             if kind == 'topic':
                 self.bag.add_topic(*args, **kwargs)
-            elif kind == 'messages':
-                self.bag.write_many(*args)
             elif kind == 'ordered':
                 self.bag.write_ordered(*args)
             else:
