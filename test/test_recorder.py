@@ -7,6 +7,7 @@ import time
 
 from furuta_ros.bag.reader import BagError, BagReader
 from furuta_ros.bag.repair import repair
+from furuta_ros.nodes.recorder import IdleClock
 from furuta_ros.tools.graph import run_graph
 from furuta_ros.tools.run import graph_nodes
 import numpy as np
@@ -309,20 +310,64 @@ def test_rosbags_reads_the_recorded_bag_as_the_plant_published_it(recorded):
     assert all(published[ns] == tuple(position) for ns, position, _, _ in theirs)
 
 
-def test_a_recorder_stopped_for_3_s_in_a_lockstep_run_loses_nothing(tmp_path):
-    """
-    SIGSTOP, then SIGCONT: the lockstep plant's writer holds 10000 states for a lagging reader.
+def polled(clock, times, took_main=False):
+    """Poll ``clock`` at each of ``times``; return the first time it had expired, or None."""
+    for now in times:
+        clock.poll(now, took_main)
+        if clock.expired(now):
+            return now
+    return None
 
-    With the realtime depth of 2000 (1-1.5 s of a lockstep run) the recorder lost 1186 of the
-    8001 states; it also took the 3 s it was stopped for idleness and closed before taking
-    what waited for it.
+
+def test_the_idle_clock_waits_for_the_stream_to_start_then_counts_silence():
+    clock = IdleClock(3.0)
+    assert polled(clock, np.arange(0.0, 10.0, 0.01)) is None  # nothing yet: never idle
+    clock.poll(10.0, took_main=True)
+    assert polled(clock, np.arange(10.01, 20.0, 0.01)) == pytest.approx(13.01)
+    # The verdict is the poll's own, whenever it is read.
+    clock = IdleClock(3.0)
+    clock.poll(0.0, took_main=True)
+    assert polled(clock, np.arange(0.01, 2.5, 0.01)) is None
+    assert clock.poll(3.01, took_main=False) is True
+    assert not IdleClock(0.0).expired(1e9)
+
+
+def test_a_stall_of_the_recorder_is_not_silence_and_leaves_time_for_the_repair():
+    clock = IdleClock(3.0)
+    clock.poll(0.0, took_main=True)
+    # Stopped 3 s: on resuming, the first poll finds nothing (what the middleware could not
+    # deliver waits for the writer's next heartbeat), which must not read as 3 s of silence.
+    assert polled(clock, [3.0]) is None
+    assert polled(clock, np.arange(3.01, 30.0, 0.01)) == pytest.approx(13.01)
+    # Or it takes what the reader held, then nothing until the resending: still 10 s.
+    clock = IdleClock(3.0)
+    clock.poll(0.0, took_main=True)
+    clock.poll(3.0, took_main=True)
+    assert polled(clock, np.arange(3.01, 30.0, 0.01)) == pytest.approx(13.01)
+    # A stream that goes on long after the stall is judged by idle_s again.
+    clock.poll(14.0, took_main=True)
+    assert polled(clock, np.arange(14.01, 30.0, 0.01)) == pytest.approx(17.01)
+    # A long idle_s is never shortened.
+    clock = IdleClock(20.0)
+    clock.poll(0.0, took_main=True)
+    assert polled(clock, [3.0] + list(np.arange(3.01, 40.0, 0.01))) == pytest.approx(23.01)
+
+
+def test_a_recorder_stopped_for_3_s_in_a_lockstep_run_loses_no_state(tmp_path):
+    """
+    SIGSTOP, then SIGCONT: the plant's writers hold 10000 samples for a lagging reader.
+
+    With the realtime depth of 2000 the recorder lost 1186 of the 8001 states. It also took
+    the 3 s it was stopped for idleness, and, once resumed, closed while Fast DDS was still
+    resending what its stopped reader had missed (558 of 8001 states recorded).
     """
     bag = tmp_path / 'stalled'
     with lease(next_domain()) as held:
         graph = Graph(held.domain_id, str(tmp_path))
         try:
-            recorder = graph.start('recorder', output=str(bag), stop_after_idle_s=3.0)
-            graph.start('controller')
+            recorder = graph.start('recorder', output=str(bag), stop_after_idle_s=3.0,
+                                   use_sim_time=True)
+            graph.start('controller', use_sim_time=True)
             plant = graph.start('plant_simulator', mode='lockstep', duration_s=8.0,
                                 wait_for_subscribers=2)
             deadline = time.monotonic() + 30.0
@@ -338,5 +383,5 @@ def test_a_recorder_stopped_for_3_s_in_a_lockstep_run_loses_nothing(tmp_path):
             graph.stop()
     published = done_summary(plant.log(), 'plant_simulator')['published_states']
     with BagReader(str(bag)) as reader:
-        assert reader.topics['/joint_states'][1] == published == 8001
-        assert reader.topics['/clock'][1] == 8001
+        counts = {topic: count for topic, (_, count) in reader.topics.items()}
+    assert counts['/joint_states'] == counts['/clock'] == published == 8001, recorder.log()

@@ -73,6 +73,57 @@ def bag_qos(profile):
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
 
 
+class IdleClock:
+    """
+    How long the main stream has been silent, counted in the recorder's own running time.
+
+    A recorder that was itself held up (a stopped process, a stall of the machine) could not
+    take anything meanwhile, so the stall does not count as silence: the clock starts again at
+    the first poll after a gap of more than ``stall_s`` between polls. What the middleware could
+    not deliver during the stall comes only when the writer resends it, and a RELIABLE reader
+    delivers nothing newer before that gap is filled: after a 3 s SIGSTOP the resending began
+    up to 3.6 s after the resume, sometimes later (Fast DDS's periodic heartbeat, which makes
+    a reader ask again, is every 3 s: ``WriterTimes::heartbeat_period``). So a silence that
+    began within ``after_stall_s`` of a stall counts as idle only after
+    ``max(idle_s, after_stall_s)``; the plant waits as long for its readers at the end
+    (runtime.wait_for_acks).
+    """
+
+    def __init__(self, idle_s: float, stall_s: float = 1.0, after_stall_s: float = 10.0):
+        self.idle_s = idle_s
+        self.stall_s = stall_s
+        self.after_stall_s = after_stall_s
+        self._silent_since = None  # None until the main stream's first message
+        self._stalled_at = None
+        self._last_poll = None
+
+    def poll(self, now: float, took_main: bool) -> bool:
+        """
+        Note one poll at ``now`` (monotonic s); return True if the stream is idle at it.
+
+        The verdict is the poll's own: a stall that falls between a poll and the use of its
+        verdict shows at the next poll, never as silence.
+        """
+        if self._last_poll is not None and now - self._last_poll > self.stall_s:
+            self._stalled_at = now
+            if self._silent_since is not None:
+                self._silent_since = now
+        self._last_poll = now
+        if took_main:
+            self._silent_since = now
+        return self.expired(now)
+
+    def expired(self, now: float) -> bool:
+        """Return True once the stream has started, then been silent long enough at ``now``."""
+        if self.idle_s <= 0.0 or self._silent_since is None:
+            return False
+        needed = self.idle_s
+        if (self._stalled_at is not None
+                and self._silent_since - self._stalled_at < self.after_stall_s):
+            needed = max(needed, self.after_stall_s)
+        return now - self._silent_since > needed
+
+
 class _TakenHere(CallbackGroup):
     """The subscriptions drive() takes itself: an executor never waits on them nor takes."""
 
@@ -161,7 +212,8 @@ class Recorder(Node):
             else:
                 self._pending.append(topic)
         self.stop_after_idle_s = stop_after_idle_s
-        self._last_main = None  # when the main topic's newest message was taken
+        self._idle = IdleClock(stop_after_idle_s)
+        self._took_main = False
         self._held = []  # (received ns, topic, data, log ns, publish ns) not yet written
         self._finished = False
         self._main_topic = values['topics'][0] if values['topics'] else None
@@ -177,16 +229,22 @@ class Recorder(Node):
         self._drained.sort(key=lambda entry: entry[0] == '/clock')
 
     def finished(self):
-        """Return True once the main stream has started, then stopped for stop_after_idle_s."""
-        # The main topic's messages only: /diagnostics go on at 1 Hz from nodes that outlive
-        # the plant, and the controller's last command follows the last state within ms.
-        if self.stop_after_idle_s > 0.0 and self._last_main is not None and (
-                time.monotonic() - self._last_main > self.stop_after_idle_s):
-            if not self._finished:
-                self._finished = True
-                self.get_logger().info(f'idle for {self.stop_after_idle_s:g} s: closing')
-            return True
-        return False
+        """Return True once drive() has closed on idleness (runtime.spin then stops too)."""
+        return self._finished
+
+    def _idle_at_poll(self):
+        """
+        Note a poll; return True once the main stream has started, then stopped long enough.
+
+        The main topic's messages only: /diagnostics go on at 1 Hz from nodes that outlive
+        the plant, and the controller's last command follows the last state within ms.
+        """
+        idle = self._idle.poll(time.monotonic(), self._took_main)
+        self._took_main = False
+        if idle and not self._finished:
+            self._finished = True
+            self.get_logger().info(f'idle for {self.stop_after_idle_s:g} s: closing')
+        return idle
 
     def _discover(self):
         for topic in list(self._pending):
@@ -212,9 +270,9 @@ class Recorder(Node):
         next_discovery = 0.0
         while running(self):
             taken = self._take_all(self._sim_time)
-            # Idle is judged after a take: a recorder that was itself held up (a stopped
-            # process, a stall of the machine) first takes what waited for it.
-            if not taken and self.finished():
+            # Idle is judged after a take, in the recorder's own running time (IdleClock).
+            idle = self._idle_at_poll()
+            if not taken and idle:
                 break
             if not taken:
                 # The parameter services (ros2 param get /recorder ...) are served here; the
@@ -259,7 +317,7 @@ class Recorder(Node):
                                    if sim_time else received, info.get('source_timestamp')))
             self.counts[topic] += len(messages)
             if topic == self._main_topic:
-                self._last_main = time.monotonic()
+                self._took_main = True
         # A message taken next time arrived after its topic was drained in this batch, so after
         # every clock but this batch's and the one before them.
         del self._clock_history[:max(earlier_clocks - 1, 0)]

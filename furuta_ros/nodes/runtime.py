@@ -193,13 +193,15 @@ def make_executor(kind='events'):
     raise ParameterError(f'executor must be one of {EXECUTORS}, got {kind!r}')
 
 
-def wait_for_acks(node, publishers, timeout_s=5.0):
+def wait_for_acks(node, publishers, timeout_s=10.0):
     """
     Wait (``timeout_s`` in all) until every RELIABLE reader has acknowledged ``publishers``.
 
     A RELIABLE writer that exits takes with it what its readers have not acknowledged: a node
     that ends a stream by itself (the plant at the end of its run, the replayer) calls this on
     each writer whose stream a recorder must get whole. Return True if all were acknowledged.
+    10 s by default: a reader that was itself stopped for 3 s had what it missed resent up to
+    3.6 s after it resumed, and once later than 5 s (recorder.IdleClock waits as long).
     """
     if not rclpy.ok(context=node.context):
         return False
