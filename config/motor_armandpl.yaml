@@ -9,3 +9,4 @@
       gear_ratio: 6.25
       torque_constant_nm_per_a: 0.235
       back_emf_constant_vs_per_rad: 0.235
+      inductance_h: 0.24        # furuta/robot.py line 122: L / R = 30 ms (fake_device simulates it)

@@ -3,7 +3,10 @@ A DC motor behind a voltage-limited amplifier: command (duty or volts) <-> outpu
 
 ``tau = r * Kc * (V - Ke * r * w) / R`` with V = duty * supply voltage, w the arm (output shaft)
 speed, r the gear ratio, Kc and Ke the torque and back-EMF constants of the motor, R its
-resistance (the inductance is neglected: its electrical time constant is far below 1 ms).
+resistance: the steady state of the winding. A winding of inductance L reaches it with the
+electrical time constant L / R (``L di/dt = V - R i - Ke r w``, ``tau = r Kc i``): 30 ms on the
+Armandpl/furuta robot (0.24 H, 8 ohm), which its fake device simulates (:class:`Winding`);
+the driver, which cannot see the current, commands the steady state.
 
 Two motors use it: the Armandpl/furuta robot's (``config/motor_armandpl.yaml``; the driver
 inverts it to command a torque, the fake device applies it to the simulated arm), and the Quanser
@@ -13,13 +16,16 @@ the arm when a scenario names a motor file (``Scenario.motor_files``).
 """
 
 from dataclasses import dataclass
+import math
 
 from .params import load_parameters, require_float, section
 
 # The largest value of each motor parameter (docs/robustness.md): a bench supply, a winding, a
 # gearbox and motor constants far beyond any motor that turns a pendulum's arm.
 _HIGHEST = {'supply_v': 1e3, 'resistance_ohm': 1e6, 'gear_ratio': 1e4,
-            'torque_constant_nm_per_a': 100.0, 'back_emf_constant_vs_per_rad': 100.0}
+            'torque_constant_nm_per_a': 100.0, 'back_emf_constant_vs_per_rad': 100.0,
+            'inductance_h': 10.0}
+_LOWEST = {'inductance_h': 0.0}  # 0: the steady state at once; every other value > 0
 
 
 @dataclass(frozen=True)
@@ -31,15 +37,21 @@ class MotorParams:
     gear_ratio: float = 6.25
     torque_constant_nm_per_a: float = 0.235
     back_emf_constant_vs_per_rad: float = 0.235
+    inductance_h: float = 0.0
 
     @classmethod
     def from_parameters(cls, params):
         """Build from the ``motor.*`` parameters (defaults for those absent)."""
         values = section(params, 'motor')
         defaults = cls()
-        return cls(**{name: require_float(values, name, 1e-9, _HIGHEST[name],
-                                          default=getattr(defaults, name))
+        return cls(**{name: require_float(values, name, _LOWEST.get(name, 1e-9),
+                                          _HIGHEST[name], default=getattr(defaults, name))
                       for name in cls.__dataclass_fields__})
+
+    @property
+    def electrical_time_constant_s(self):
+        """Return L / R, s."""
+        return self.inductance_h / self.resistance_ohm
 
     @property
     def stall_torque_nm(self):
@@ -79,3 +91,37 @@ class MotorParams:
     def load(cls, *files):
         """Load from parameter files (names in ``config/`` or paths)."""
         return cls.from_parameters(load_parameters(files, 'plant_simulator'))
+
+
+class Winding:
+    """
+    The current of a motor's winding, ``L di/dt = V - R i - Ke r w``, stepped exactly.
+
+    Over a step of ``h`` with V and w held, i relaxes to ``i_ss = (V - Ke r w) / R`` as
+    ``exp(-h R / L)``; :meth:`step` returns the step's mean torque ``r Kc mean(i)``, so a
+    plant integrated with that torque held over the step gets the winding's impulse exactly.
+    With L = 0 the torque is the steady state's (MotorParams.torque_at).
+    """
+
+    def __init__(self, motor: MotorParams):
+        self.motor = motor
+        self.current_a = 0.0
+
+    def reset(self):
+        """No current (the motor switched off long enough ago)."""
+        self.current_a = 0.0
+
+    def step(self, duty_fraction: float, arm_speed_radps: float, h_s: float) -> float:
+        """Advance the current by ``h_s``; return the mean output torque over the step."""
+        m = self.motor
+        r, kc = m.gear_ratio, m.torque_constant_nm_per_a
+        steady = (duty_fraction * m.supply_v
+                  - m.back_emf_constant_vs_per_rad * r * arm_speed_radps) / m.resistance_ohm
+        if m.inductance_h <= 0.0 or h_s <= 0.0:
+            self.current_a = steady
+            return r * kc * steady
+        ratio = h_s / m.electrical_time_constant_s
+        decay = math.exp(-ratio)
+        mean = steady + (self.current_a - steady) * (1.0 - decay) / ratio
+        self.current_a = steady + (self.current_a - steady) * decay
+        return r * kc * mean

@@ -1,0 +1,141 @@
+"""
+The Armandpl/furuta robot as eq. (1) sees it: its URDF reduced to the five lumped constants.
+
+Upstream publishes the robot's rigid bodies in ``robot/hardware/v2/robot.urdf`` (commit
+c360dc5 of github.com/Armandpl/furuta; the masses, centres of mass and inertia tensors of lines
+30-33 and 47-50, the pendulum joint's origin and axis on lines 56-59). Eq. (1) knows a
+Furuta pendulum through five numbers only, the base parameters of the motion
+(core.plant.PlantParams.k):
+
+- ``a`` = M11 at upright, ``b`` its sin^2 q1 part, ``c`` = M12 at upright, ``d`` = M22 and
+  ``e`` = m1 g l1, the gravity torque's amplitude.
+
+:func:`full_mass_matrix` computes M(q) of the two URDF bodies from their Jacobians, with no
+use of eq. (1); :func:`lumped_constants` reads a..e off it. The pendulum's centre of mass is
+57.2 mm from its axis and 47.5 mm out along the arm, but its product of inertia I_yz about the
+centre (4.32e-5 kg m^2, the hub and the rod form an L) adds 35 % to c, and its own inertia
+about the vertical adds to a and b: no physical (m1, l1, L0) gives eq. (1) these constants.
+:func:`equivalent_parameters` returns the parameters that do, exactly (m1 = 31.5 g,
+l1 = 83.1 mm, L0 = 64.0 mm): what ``config/plant_armandpl.yaml`` holds. The reduction is exact
+up to the centre of mass's 0.04 mm off the pendulum's plane and the 1e-7 products of inertia:
+M agrees to 3e-5 of its largest entry at every angle (test_armandpl.py).
+
+Directions: in the URDF both joints turn about their +z axes, the pendulum hangs at alpha = 0
+and a positive arm acceleration raises alpha near upright (alpha = pi): the device's pendulum
+angle alpha, counted from hanging, is ``pi - q1`` (docs/hardware.md, "Directions").
+"""
+
+import math
+
+import numpy as np
+
+GRAVITY_MPS2 = 9.81
+# robot.urdf, link "arm" (lines 30-33): mass, centre of mass, inertia about it (link axes).
+ARM_MASS_KG = 0.053299999999999979339
+ARM_COM_M = (-0.012730712527184277066, 8.0648459397815786313e-05, 0.0056956449850268254381)
+ARM_INERTIA = (8.550143844821094156e-06, 6.7935725380056207714e-08,
+               -2.9080329526916306072e-07, 4.0401626057957139141e-05,
+               3.8704860075728421344e-08, 3.9415181227059578367e-05)  # xx xy xz yy yz zz
+# robot.urdf, link "pendulum" (lines 47-50).
+PENDULUM_MASS_KG = 0.045800000000000000433
+PENDULUM_COM_M = (-3.9121175585088163197e-05, -0.057178101805359336784, 0.04349266195473974056)
+PENDULUM_INERTIA = (0.00011055395208433741816, 1.0796944809477561768e-07,
+                    -8.9184870387859356917e-08, 4.256725432755160721e-05,
+                    4.3210612137926957693e-05, 6.9795432247420085854e-05)
+# robot.urdf, joint "arm" (the pendulum's, line 56): origin in the arm link, roll-pitch-yaw.
+PENDULUM_JOINT_XYZ_M = (0.0039999999999999723277, 0.0, 0.0091499999999999914735)
+PENDULUM_JOINT_RPY = (math.pi / 2.0, 0.0, math.pi / 2.0)
+# furuta/robot.py (MotorDynamics, lines 114-115): gear ratio and the motor's rotor inertia,
+# which the gearbox reflects onto the arm as r^2 J.
+GEAR_RATIO = 6.25
+MOTOR_INERTIA_KGM2 = 1.0e-8
+
+
+def _tensor(xx, xy, xz, yy, yz, zz):
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def _rotation_z(angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rotation_rpy(roll, pitch, yaw):
+    """Return URDF's fixed-axis roll, pitch, yaw rotation: Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    return _rotation_z(yaw) @ ry @ rx
+
+
+def _pendulum_pose(theta, alpha):
+    """Return (rotation of the pendulum link, its joint's axis, pivot), all in the base frame."""
+    arm = _rotation_z(theta)
+    joint = arm @ _rotation_rpy(*PENDULUM_JOINT_RPY)
+    return joint @ _rotation_z(alpha), joint[:, 2], arm @ np.array(PENDULUM_JOINT_XYZ_M)
+
+
+def full_mass_matrix(alpha, theta=0.0):
+    """
+    Return M of the URDF's two bodies at device angles (theta, alpha), from their Jacobians.
+
+    ``M = sum over bodies of m Jv^T Jv + Jw^T I Jw`` in the base frame, the motor's reflected
+    rotor inertia added to the arm joint. Independent of eq. (1).
+    """
+    z = np.array([0.0, 0.0, 1.0])
+    arm = _rotation_z(theta)
+    arm_com = arm @ np.array(ARM_COM_M)
+    jv = np.column_stack([np.cross(z, arm_com), np.zeros(3)])
+    jw = np.column_stack([z, np.zeros(3)])
+    mass = ARM_MASS_KG * jv.T @ jv + jw.T @ (arm @ _tensor(*ARM_INERTIA) @ arm.T) @ jw
+    rotation, axis, pivot = _pendulum_pose(theta, alpha)
+    com = pivot + rotation @ np.array(PENDULUM_COM_M)
+    jv = np.column_stack([np.cross(z, com), np.cross(axis, com - pivot)])
+    jw = np.column_stack([z, axis])
+    inertia = rotation @ _tensor(*PENDULUM_INERTIA) @ rotation.T
+    mass = mass + PENDULUM_MASS_KG * jv.T @ jv + jw.T @ inertia @ jw
+    mass[0, 0] += GEAR_RATIO ** 2 * MOTOR_INERTIA_KGM2
+    return mass
+
+
+def pendulum_com_height_m(alpha):
+    """Return the height of the pendulum's centre of mass above its pivot, m."""
+    rotation, _, _ = _pendulum_pose(0.0, alpha)
+    return float((rotation @ np.array(PENDULUM_COM_M))[2])
+
+
+def lumped_constants():
+    """
+    Return eq. (1)'s (a, b, c, d, e) of the robot, in our convention (q1 = pi - alpha).
+
+    ``M12`` changes sign with the pendulum's direction: the device's M12 at upright is
+    negative, ours is its opposite.
+    """
+    upright = full_mass_matrix(math.pi)
+    level = full_mass_matrix(math.pi / 2.0)
+    a = upright[0, 0]
+    b = level[0, 0] - a
+    c = -upright[0, 1]
+    d = upright[1, 1]
+    e = PENDULUM_MASS_KG * GRAVITY_MPS2 * (
+        pendulum_com_height_m(math.pi) - pendulum_com_height_m(0.0)) / 2.0
+    return float(a), float(b), float(c), float(d), float(e)
+
+
+def equivalent_parameters():
+    """
+    Return the plant parameters whose eq. (1) has exactly the robot's lumped constants.
+
+    From ``b = m1 l1^2``, ``e = m1 g l1``, ``c = m1 l1 L0``, ``d = J1 + m1 l1^2`` and
+    ``a = I0 + m1 L0^2``: l1 = b g / e, m1 = e / (g l1), L0 = c / (m1 l1), J1 = d - b,
+    I0 = a - m1 L0^2.
+    """
+    a, b, c, d, e = lumped_constants()
+    l1 = b * GRAVITY_MPS2 / e
+    m1 = e / (GRAVITY_MPS2 * l1)
+    length = c / (m1 * l1)
+    return {'arm_mass_kg': ARM_MASS_KG, 'arm_length_m': length,
+            'arm_inertia_kgm2': a - m1 * length ** 2, 'pendulum_mass_kg': m1,
+            'pendulum_com_m': l1, 'pendulum_inertia_kgm2': d - b,
+            'gravity_mps2': GRAVITY_MPS2}
