@@ -15,3 +15,9 @@ fake_device:
     truth_period_s: 0.01       # ~/true_state rate (ground truth for tests and plots)
     max_step_s: 0.005          # longer gaps in the emulator's own loop are host pauses: not simulated
     cpu_affinity: -1           # pin to this core (the driver's exchange loop on it too: docs/hardware.md); -1 = any
+    # The robot's winding (motor_armandpl.yaml: 0.24 H, a 30 ms electrical time constant) is
+    # left out while this file's plant is the paper's: behind that lag the paper's LQR gains
+    # lose the paper's pendulum through the driver (test_hardware_graph's end-to-end test fell
+    # to 179 deg). inductance_h: 0.24 simulates it.
+    motor:
+      inductance_h: 0.0

@@ -4,6 +4,7 @@ import itertools
 import math
 import multiprocessing
 import os
+import select
 import threading
 import time
 
@@ -153,6 +154,45 @@ def test_configure_resends_reset_until_the_device_answers(tmp_path, dropped, con
         assert 'no answer to RESET within 1 s' in text
 
 
+def _wall_clock_responder(master, device, stop):
+    """Answer every packet on ``master`` with ``device``, on the wall clock."""
+    parser = protocol.PacketParser()
+    start = time.monotonic()
+    while not stop.is_set():
+        if not select.select([master], [], [], 0.01)[0]:
+            continue
+        try:
+            data = os.read(master, 256)
+        except OSError:
+            return
+        for command in parser.feed(data):
+            answer = device.handle(command, time.monotonic() - start)
+            os.write(master, protocol.pack_answer(answer))
+
+
+def test_configure_lets_the_firmwares_velocity_estimate_settle_after_reset(tmp_path):
+    """A reconfigure with the arm 1 rad off zero: the RESET spike (-190 rad/s) is waited out."""
+    port = str(tmp_path / 'tty')
+    master, slave, _ = open_pty(port)
+    device = FirmwareEmulator(PLANT, initial_state=(1.0, math.pi, 0.0, 0.0), held=True)
+    stop = threading.Event()
+    threading.Thread(target=_wall_clock_responder, args=(master, device, stop),
+                     daemon=True).start()
+    loop = ExchangeLoop(ExchangeSettings(port=port, answer_timeout_s=0.05, link_timeout_s=1.0),
+                        send=lambda message: None)
+    try:
+        assert loop._request_configure(True)[0]
+        answer = loop.client.exchange(protocol.pack_step(False, 0),
+                                      protocol.Command(protocol.STEP))
+    finally:
+        stop.set()
+        loop._close_port()
+        os.close(master)
+        os.close(slave)
+    state = state_from_answer(answer, DriverLimits())
+    assert state[0] == 0.0 and abs(state[2]) < 0.1  # counted from zero, and at rest
+
+
 def _in_child(request, value, answer):
     # A thread started before the request: it must be pinned too (DDS starts its threads
     # before the fake device asks).
@@ -217,29 +257,77 @@ def test_a_missing_port_is_a_link_error(tmp_path):
 # -- the emulated firmware --
 
 def test_encoders_are_quantised_and_counted_from_reset():
-    device = FirmwareEmulator(PLANT, initial_state=(0.3, 0.2, 0.0, 0.0))
-    answer = device.handle(protocol.Command(protocol.RESET), 0.0)
-    # The arm counts from where it was at RESET; the pendulum from hanging (upright = pi).
+    device = FirmwareEmulator(PLANT, initial_state=(0.3, 0.2, 0.0, 0.0), held=True)
+    # The answer to RESET carries what the loop pass before it stored: the old counts.
+    before = device.handle(protocol.Command(protocol.RESET), 0.0)
+    assert before.motor_position == pytest.approx(quantise(0.3, MOTOR_COUNTS))
+    answer = device.handle(protocol.Command(protocol.STEP), 0.001)
+    # The arm counts from where it was at RESET; the pendulum from hanging, as pi - q1 in
+    # upstream's directions (upright = +-pi).
     assert answer.motor_position == 0.0
-    assert answer.pendulum_position == pytest.approx(quantise(0.2 + math.pi, PENDULUM_COUNTS))
+    assert answer.pendulum_position == pytest.approx(quantise(math.pi - 0.2, PENDULUM_COUNTS))
     assert quantise(0.01, MOTOR_COUNTS) == 0.0  # below one count of 2 pi / 400
     assert quantise(0.016, MOTOR_COUNTS) == pytest.approx(2 * math.pi / 400)
     device.state = (0.3 + 0.05, 0.2, 0.0, 0.0)
-    answer = device.measure(0.001)
+    answer = device.handle(protocol.Command(protocol.STEP), 0.002)
     assert answer.motor_position == pytest.approx(3 * 2 * math.pi / 400)  # 0.05 rad = 3.18 counts
-    reset_here = FirmwareEmulator(PLANT, initial_state=(0.0, 0.2, 0.0, 0.0), pendulum_zero='reset')
-    assert reset_here.handle(protocol.Command(protocol.RESET), 0.0).pendulum_position == 0.0
+    reset_here = FirmwareEmulator(PLANT, initial_state=(0.0, 0.2, 0.0, 0.0), pendulum_zero='reset',
+                                  held=True)
+    reset_here.handle(protocol.Command(protocol.RESET), 0.0)
+    assert reset_here.handle(protocol.Command(protocol.STEP), 0.001).pendulum_position == 0.0
 
 
-def test_velocity_filter_is_the_tustin_first_order_lag():
+@pytest.mark.parametrize('signs', [(1.0, -1.0), (1.0, 1.0), (-1.0, -1.0)])
+def test_the_driver_reads_back_our_state_when_its_signs_match_the_devices(signs):
+    state = (0.4, 0.3, 0.0, 0.0)
+    device = FirmwareEmulator(PLANT, initial_state=state, held=True, encoder_signs=signs)
+    device.handle(protocol.Command(protocol.STEP), 0.001)
+    answer = device.handle(protocol.Command(protocol.STEP), 0.002)
+    limits = DriverLimits(arm_sign=signs[0], pendulum_sign=signs[1])
+    read = state_from_answer(answer, limits)
+    assert read[0] == pytest.approx(0.4, abs=2 * math.pi / MOTOR_COUNTS)
+    assert read[1] == pytest.approx(0.3, abs=2 * math.pi / PENDULUM_COUNTS)
+    default = state_from_answer(answer, DriverLimits())
+    if signs == (1.0, -1.0):  # the package's defaults are upstream's robot
+        assert default == read
+    if signs[1] == 1.0:  # and read a pendulum counted the other way with the wrong sign
+        assert default[1] == pytest.approx(-0.3, abs=1e-3)
+
+
+def test_velocity_filter_is_the_firmwares():
     tau, dt = 0.005, 0.001
     velocity_filter = VelocityFilter(tau)
     velocity_filter.update(0.0, dt)
-    # A ramp of 1 rad/s: the output approaches 1 as 1 - exp(-t / tau), to Tustin's accuracy.
+    # A ramp of 1 rad/s: v_k = (2 dt + (2 tau - dt) v_k-1) / (dt + 2 tau), so 1 - v_k falls by
+    # (2 tau - dt) / (2 tau + dt) a pass (firmware.ino line 151).
     values = [velocity_filter.update(k * dt, dt) for k in range(1, 30)]
-    t = 0.029
-    assert values[-1] == pytest.approx(1.0 - math.exp(-(t - 0.5 * dt) / tau), abs=0.01)
-    assert all(b >= a for a, b in zip(values, values[1:]))
+    ratio = (2 * tau - dt) / (2 * tau + dt)
+    assert values == pytest.approx([1.0 - ratio ** k for k in range(1, 30)], rel=1e-12)
+
+
+def test_a_reset_off_zero_spikes_the_firmwares_velocity_estimate():
+    device = FirmwareEmulator(PLANT, initial_state=(1.0, 0.2, 0.0, 0.0), held=True)
+    device.handle(protocol.Command(protocol.STEP), 0.1)
+    device.handle(protocol.Command(protocol.RESET), 0.2)
+    answer = device.handle(protocol.Command(protocol.STEP), 0.2005)  # one pass later
+    # The encoders jumped by -1 rad in one 0.5 ms pass: -2 / (dt + 2 tau) = -190 rad/s.
+    assert answer.motor_velocity == pytest.approx(-2 * quantise(1.0, MOTOR_COUNTS) / 0.0105,
+                                                  rel=1e-6)
+    later = device.handle(protocol.Command(protocol.STEP), 0.25)
+    assert abs(later.motor_velocity) < 1e-3 * abs(answer.motor_velocity)
+
+
+def test_while_the_watchdog_holds_the_motor_off_the_state_freezes():
+    device = FirmwareEmulator(PLANT, initial_state=(0.0, 0.5, 0.0, 0.0))  # falling
+    device.handle(protocol.Command(protocol.STEP), 0.0)
+    device.advance(0.6)
+    frozen = device.handle(protocol.Command(protocol.STEP), 1.2)
+    # firmware.ino lines 137-141: the pass returns before reading the encoders, so the answer
+    # holds the state of 0.5 s, though the pendulum has fallen on since.
+    assert frozen.timestamp_us == pytest.approx(500_000, abs=600)
+    moving = device.handle(protocol.Command(protocol.STEP), 1.3)
+    assert moving.pendulum_position != frozen.pendulum_position
+    assert moving.timestamp_us == pytest.approx(1_300_000, abs=1)
 
 
 def test_the_device_watchdog_turns_the_motor_off_after_500_ms():
@@ -328,13 +416,16 @@ def test_supervisor_detects_frozen_encoders_only_under_torque():
 
 
 def test_device_angles_map_to_the_contract():
-    limits = DriverLimits()
+    limits = DriverLimits()  # upstream's robot: the pendulum from hanging is pi - q1
     upright = protocol.Answer(0.5, math.pi, 1.0, -2.0, 0, False, 0)
-    assert state_from_answer(upright, limits) == pytest.approx((0.5, 0.0, 1.0, -2.0))
+    assert state_from_answer(upright, limits) == pytest.approx((0.5, 0.0, 1.0, 2.0))
     other_way = protocol.Answer(0.5, -math.pi + 0.1, 1.0, -2.0, 0, False, 0)
-    assert state_from_answer(other_way, limits)[1] == pytest.approx(0.1)
-    flipped = DriverLimits(arm_sign=-1.0, pendulum_sign=-1.0)
-    assert state_from_answer(upright, flipped) == pytest.approx((-0.5, 0.0, -1.0, 2.0))
+    assert state_from_answer(other_way, limits)[1] == pytest.approx(-0.1)
+    counted_as_ours = DriverLimits(pendulum_sign=1.0)
+    assert state_from_answer(upright, counted_as_ours) == pytest.approx((0.5, 0.0, 1.0, -2.0))
+    assert state_from_answer(other_way, counted_as_ours)[1] == pytest.approx(0.1)
+    flipped = DriverLimits(arm_sign=-1.0, pendulum_sign=1.0)
+    assert state_from_answer(upright, flipped) == pytest.approx((-0.5, 0.0, -1.0, -2.0))
 
 
 # -- the whole chain without DDS --
@@ -383,26 +474,24 @@ def test_the_chain_balances_through_quantised_filtered_encoders_and_the_motor(co
 
 def test_the_loop_delay_and_stalls_each_controller_tolerates():
     """
-    The dual ANN as printed loses the pendulum to a few ms of loop delay plus stalls; LQR not.
+    The dual ANN as printed loses the pendulum to a few ms of loop delay plus stalls.
 
-    Measured on the whole chain (quantised, filtered encoders, the motor), with the host
-    standing still for 20 ms every 0.5 s while the motor keeps its duty (what this VM does to
-    every process, docs/hardware.md): the dual ANN balances with 1 period of extra delay and
-    trips a fault (the arm winds up past 2 turns) with 4 (with 2 or 3 it oscillates by a few
-    degrees); LQR balances with 4 periods of extra
-    delay and 50 ms stalls. Through DDS on this machine the loop's delay is 1.1-1.3 ms at the
-    median with a tail of 3-4 ms at p90 (``loop_delay_*`` on the driver's /diagnostics), which
-    is why the end-to-end test over DDS balances with LQR.
+    Measured on the whole chain (quantised encoders, the firmware's velocity filter, the
+    motor), with the host standing still for 20 ms every 0.5 s while the motor keeps its duty
+    (what this VM does to every process, docs/hardware.md): the dual ANN balances with 1 and 2
+    periods of extra delay (0.16 and 0.06 deg off upright at 15 s), is still up with 3 (2.9
+    deg) and trips a fault (the arm winds up past 2 turns) with 4; LQR, with 4 periods and
+    50 ms stalls, is 5.6 deg off at 15 s. Through DDS on this machine the loop's delay is
+    1.1-1.3 ms at the median with a tail of 3-4 ms at p90 (``loop_delay_*`` on the driver's
+    /diagnostics).
     """
-    supervisor, device, _ = run_chain('dual_ann', 15.0, 1, stall_every=500, stall_s=0.02)
-    assert not supervisor.tripped and upright(device)
-    # 2 and 3 periods: still up, but oscillating (2.5 and 9.7 deg off upright at 15 s): the
-    # margin the end-to-end test over DDS allows for (test_hardware_graph.HELD_MEDIAN_DEG).
-    for extra_delay in (2, 3):
+    for extra_delay in (1, 2):
         supervisor, device, _ = run_chain('dual_ann', 15.0, extra_delay, stall_every=500,
                                           stall_s=0.02)
-        assert not supervisor.tripped and upright(device, 10.0) and not upright(device, 2.0)
+        assert not supervisor.tripped and upright(device)
+    supervisor, device, _ = run_chain('dual_ann', 15.0, 3, stall_every=500, stall_s=0.02)
+    assert not supervisor.tripped and upright(device, 5.0) and not upright(device, 1.0)
     supervisor, _, _ = run_chain('dual_ann', 15.0, 4, stall_every=500, stall_s=0.02)
     assert 'revolution_limit' in supervisor.faults
     supervisor, device, _ = run_chain('lqr', 15.0, 4, stall_every=500, stall_s=0.05)
-    assert not supervisor.tripped and upright(device)
+    assert not supervisor.tripped and upright(device, 10.0)

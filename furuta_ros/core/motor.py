@@ -100,7 +100,9 @@ class Winding:
     Over a step of ``h`` with V and w held, i relaxes to ``i_ss = (V - Ke r w) / R`` as
     ``exp(-h R / L)``; :meth:`step` returns the step's mean torque ``r Kc mean(i)``, so a
     plant integrated with that torque held over the step gets the winding's impulse exactly.
-    With L = 0 the torque is the steady state's (MotorParams.torque_at).
+    With L = 0 the torque is the steady state's (MotorParams.torque_at). Zero duty coasts: the
+    robot's DRV8871 bridge (upstream's robot/hardware/README.md, line 11) leaves the motor
+    open with both inputs low, so no current and no back-EMF braking.
     """
 
     def __init__(self, motor: MotorParams):
@@ -113,6 +115,9 @@ class Winding:
 
     def step(self, duty_fraction: float, arm_speed_radps: float, h_s: float) -> float:
         """Advance the current by ``h_s``; return the mean output torque over the step."""
+        if duty_fraction == 0.0:
+            self.current_a = 0.0
+            return 0.0
         m = self.motor
         r, kc = m.gear_ratio, m.torque_constant_nm_per_a
         steady = (duty_fraction * m.supply_v

@@ -1,31 +1,37 @@
 """
 An emulator of the Armandpl/furuta firmware around our core plant: packets in, answers out.
 
-What it reproduces of the device (furuta_ros.hardware.protocol for the bytes):
+What it reproduces of the device, as upstream's ``robot/firmware/firmware.ino`` (commit c360dc5)
+has it (furuta_ros.hardware.protocol for the bytes):
 
+- the loop: every pass (one per integration substep here; the microcontroller passes faster)
+  reads both encoders and updates the velocity estimates, unless the watchdog holds the motor
+  off, when the pass returns before reading them (lines 137-141), so the state freezes. A packet
+  is answered, before the pass that follows it, with what the previous pass stored (lines
+  128-134): after a RESET the answer still carries the old positions, and the next pass sees
+  the encoders jump to zero, which spikes the velocity estimates (line 151);
 - encoders: motor 400 counts per revolution, pendulum 20480, counted from the position at the
   last RESET (``pendulum_zero='reset'``) or, by default, from the hanging position
   (``pendulum_zero='hanging'``: the robot was reset with the pendulum hanging, as its procedure
-  asks, and the pendulum was then brought to the start pose); upright is then +-pi;
-- velocities: finite differences of the quantised positions through a first-order low-pass
-  filter discretised with Tustin's rule, tau = 5 ms, updated at each answer;
+  asks); upright is then +-pi. Directions: ``encoder_signs`` gives the device's arm and
+  pendulum angle per ours; the default (1, -1) is upstream's robot (its URDF, simulator and
+  balancing law; docs/hardware.md, "Directions"): arm angle q0, pendulum angle pi - q1;
+- velocities: the firmware's discrete filter of the position (line 151-152),
+  ``v = (2 (p - p_prev) / dt - (1 - 2 tau / dt) v_prev) / (1 + 2 tau / dt)``, tau = 5 ms;
 - the watchdog: no valid packet for 500 ms turns the motor off;
 - RESET: encoders to zero, motor off; STEP: the duty, held until the next packet; STEP_PID: the
-  firmware's own position loop on the motor (a PD law here: the firmware's gains are not part of
-  the facts we have, so its response is only indicative);
-- the timestamp: microseconds since the emulator started, wrapping at 2^32 as a uint32 does.
+  firmware's position loop on the motor with its gains (lines 49-51 and 160-162);
+- the timestamp: microseconds of the pass that stored the state, wrapping as a uint32 does.
 
 Between packets the plant (furuta_ros.core.plant, any parameter file) is integrated in real
-time with the duty applied through the motor model (furuta_ros.hardware.motor), the back-EMF
-included. Device angles follow our directions (positive arm angle = positive q0; pendulum angle
-from hanging = q1 + pi); the driver's ``arm_sign`` and ``pendulum_sign`` adapt to a robot that
-counts the other way.
+time with the duty applied through the motor model (furuta_ros.core.motor: the back-EMF and,
+with ``inductance_h``, the winding's current).
 """
 
 import math
 
 from . import protocol
-from ..core.motor import MotorParams
+from ..core.motor import MotorParams, Winding
 from ..core.plant import rk4_step
 
 MOTOR_COUNTS = 400
@@ -33,7 +39,10 @@ PENDULUM_COUNTS = 20480
 VELOCITY_TAU_S = 0.005
 WATCHDOG_S = 0.5
 PENDULUM_ZEROS = ('hanging', 'reset')
-PID_GAINS = (2.0, 0.05)  # STEP_PID's duty per rad and per rad/s (the fake's own choice)
+UPSTREAM_ENCODER_SIGNS = (1.0, -1.0)  # device angle per ours: arm, pendulum
+# firmware.ino lines 49-51: STEP_PID's feed-forward per rad/s (1.5 / MOTOR_MAX_VEL), and its
+# duty per rad and per rad/s of error.
+PID_GAINS = (1.5 / 150.0, 5.0, 0.02)
 
 
 class DeviceClock:
@@ -79,7 +88,11 @@ def quantise(angle, counts_per_revolution):
 
 
 class VelocityFilter:
-    """Finite differences through 1 / (tau s + 1), Tustin: y_k = a y_k-1 + b (x_k + x_k-1)."""
+    """
+    The firmware's velocity estimate (firmware.ino line 151): Tustin's rule on tau s / (tau s + 1).
+
+    ``v = (2 (p - p_prev) + (2 tau - dt) v_prev) / (dt + 2 tau)`` at each loop pass.
+    """
 
     def __init__(self, tau_s=VELOCITY_TAU_S):
         self.tau_s = tau_s
@@ -88,7 +101,6 @@ class VelocityFilter:
     def reset(self):
         """Forget the history: the next update only records its position."""
         self._position = None
-        self._raw = 0.0
         self.value = 0.0
 
     def update(self, position, dt_s):
@@ -96,11 +108,10 @@ class VelocityFilter:
         if self._position is None or dt_s <= 0.0:
             self._position = position
             return self.value
-        raw = (position - self._position) / dt_s
-        a = (2.0 * self.tau_s - dt_s) / (2.0 * self.tau_s + dt_s)
-        b = dt_s / (2.0 * self.tau_s + dt_s)
-        self.value = a * self.value + b * (raw + self._raw)
-        self._position, self._raw = position, raw
+        two_tau = 2.0 * self.tau_s
+        self.value = (2.0 * (position - self._position) + (two_tau - dt_s) * self.value) / (
+            dt_s + two_tau)
+        self._position = position
         return self.value
 
 
@@ -109,35 +120,45 @@ class FirmwareEmulator:
     The device: ``handle(command, now_s)`` advances the plant to ``now_s`` and answers.
 
     :param plant: PlantParams of the simulated pendulum.
+    :param motor: MotorParams (with ``inductance_h``, the winding's current is simulated).
     :param initial_state: (q0, q1, dq0, dq1) in our convention (q1 = 0 upright).
-    :param substep_s: the integration step between packets (RK4, duty held over each).
+    :param substep_s: the integration step between packets (RK4, duty held over each), and
+        the period of the emulated firmware's loop passes.
+    :param encoder_signs: the device's (arm, pendulum) angle per ours.
+    :param held: a hand holds the pendulum at its start pose until the motor first pushes.
     """
 
     def __init__(self, plant, motor=None, initial_state=(0.0, 0.0, 0.0, 0.0), now_s=0.0,
-                 pendulum_zero='hanging', substep_s=0.0005, watchdog_s=WATCHDOG_S, held=False):
+                 pendulum_zero='hanging', substep_s=0.0005, watchdog_s=WATCHDOG_S, held=False,
+                 encoder_signs=UPSTREAM_ENCODER_SIGNS):
         if pendulum_zero not in PENDULUM_ZEROS:
             raise ValueError(f'pendulum_zero must be one of {PENDULUM_ZEROS}')
+        if any(sign not in (1.0, -1.0) for sign in encoder_signs):
+            raise ValueError('encoder_signs must be +1 or -1 each')
         self.plant = plant
         self.motor = motor or MotorParams()
+        self.winding = Winding(self.motor)
         self.pendulum_zero = pendulum_zero
+        self.encoder_signs = tuple(float(sign) for sign in encoder_signs)
         self.substep_s = substep_s
         self.watchdog_s = watchdog_s
         self.state = tuple(float(v) for v in initial_state)
         self.time_s = now_s
         self._boot_s = now_s
         self.duty = 0.0  # signed fraction
+        self.torque_nm = 0.0  # the motor's output torque over the last substep
         self._pid = None  # (position, velocity) while STEP_PID holds
         self.last_packet_s = None
         self.watchdog_trips = 0
         self.frozen = False  # a fault: the encoders stop counting
-        self._frozen_answer = None
-        self._arm_zero = 0.0
-        self._pendulum_zero = 0.0
+        self._frozen_counts = None
+        self._zero = (0.0, 0.0)  # device angles at the last RESET (hanging: 0 for the pendulum)
         self._filters = (VelocityFilter(), VelocityFilter())
-        self._last_answer_s = None
-        # A hand holds the pendulum at its start pose until the motor first pushes (the first
-        # STEP with a duty, or a STEP_PID): how a run from 30 deg starts on the real robot.
+        self._stored = None  # what the last loop pass stored: positions, velocities, stamp
+        self._last_pass_s = None
+        self._echo = (False, 0)  # the motorDirection and motorCommand an answer ends with
         self.held = held
+        self._loop_pass(now_s)
 
     # The physics -------------------------------------------------------------------------
 
@@ -147,15 +168,11 @@ class FirmwareEmulator:
             return 0.0
         return self.duty
 
-    def motor_torque(self, duty, arm_speed):
-        """Return the motor's output torque at a duty fraction and an arm speed."""
-        return self.motor.torque_at(duty, arm_speed) if duty else 0.0
+    def _watchdog_holds(self, t_s):
+        return self.last_packet_s is not None and t_s - self.last_packet_s > self.watchdog_s
 
     def advance(self, now_s):
         """Integrate the plant from its time to ``now_s`` with the duty held (and watchdog)."""
-        if self.held:
-            self.time_s = max(self.time_s, now_s)
-            return
         while self.time_s < now_s - 1e-12:
             h = min(self.substep_s, now_s - self.time_s)
             duty = self._duty_at(self.time_s)
@@ -164,26 +181,56 @@ class FirmwareEmulator:
                 self.watchdog_trips += 1
             if self._pid is not None:
                 duty = self._pid_duty()
-            tau = self.motor_torque(duty, self.state[2])
-            self.state = rk4_step(self.plant, self.state, tau, 0.0, h)
+            self.torque_nm = self.winding.step(duty, self.state[2], h)
+            if not self.held:
+                self.state = rk4_step(self.plant, self.state, self.torque_nm, 0.0, h)
             self.time_s += h
+            self._loop_pass(self.time_s)
 
     def place(self, state):
         """Put the pendulum at ``state`` by hand and hold it there until the next duty."""
         self.state = tuple(float(v) for v in state)
         self.held = True
-        for velocity_filter in self._filters:  # a hand moves it, it does not teleport
+        # A hand takes far longer than the filter's 5 ms to move it: at rest, not teleported.
+        for velocity_filter in self._filters:
             velocity_filter.reset()
-        self._frozen_answer = None
+        self._frozen_counts = None
+        self._loop_pass(self.time_s)
 
     def _pid_duty(self):
         position, velocity = self._pid
-        kp, kd = PID_GAINS
-        q0, _, dq0, _ = self.state
-        return max(-1.0, min(1.0, kp * (position - (q0 - self._arm_zero))
-                             + kd * (velocity - dq0)))
+        feed_forward, kp, kv = PID_GAINS
+        motor, _, motor_velocity, _, _ = self._stored
+        return max(-1.0, min(1.0, feed_forward * velocity + kp * (position - motor)
+                             + kv * (velocity - motor_velocity)))
 
     # The firmware ------------------------------------------------------------------------
+
+    def device_angles(self):
+        """Return the (arm, pendulum) angles the encoders would count now, unquantised."""
+        q0, q1, _, _ = self.state
+        arm_sign, pendulum_sign = self.encoder_signs
+        # From hanging (q1 = pi): the pendulum's device angle is pendulum_sign (q1 - pi).
+        return arm_sign * q0 - self._zero[0], pendulum_sign * (q1 - math.pi) - self._zero[1]
+
+    def _counts(self):
+        if self.frozen and self._frozen_counts is not None:
+            return self._frozen_counts
+        arm, pendulum = self.device_angles()
+        counts = quantise(arm, MOTOR_COUNTS), quantise(pendulum, PENDULUM_COUNTS)
+        self._frozen_counts = counts
+        return counts
+
+    def _loop_pass(self, t_s):
+        """One pass of the firmware's loop at ``t_s``: skipped while the watchdog holds."""
+        if self._watchdog_holds(t_s):
+            return
+        dt = t_s - self._last_pass_s if self._last_pass_s is not None else 0.0
+        motor, pendulum = self._counts()
+        velocities = (self._filters[0].update(motor, dt), self._filters[1].update(pendulum, dt))
+        stamp = int((t_s - self._boot_s) * 1e6) & 0xFFFFFFFF
+        self._stored = (motor, pendulum, velocities[0], velocities[1], stamp)
+        self._last_pass_s = t_s
 
     def handle(self, command, now_s):
         """Advance to ``now_s``, apply one valid packet, return the Answer."""
@@ -194,37 +241,28 @@ class FirmwareEmulator:
             self.duty, self._pid = 0.0, None
         elif command.kind == protocol.STEP:
             self.duty, self._pid = protocol.fraction_of(command.negative, command.duty), None
+            self._echo = (command.negative, command.duty)
             self.held = self.held and command.duty == 0
         elif command.kind == protocol.STEP_PID:
             self.held = False
             self._pid = (command.position, command.velocity)
             self.duty = self._pid_duty()
-        return self.measure(now_s)
+        return self.measure()
 
     def _reset_encoders(self):
+        """Zero the encoders (firmware.ino lines 54-61); the stored state keeps the old values."""
         q0, q1, _, _ = self.state
-        self._arm_zero = q0
-        self._pendulum_zero = 0.0 if self.pendulum_zero == 'hanging' else q1 + math.pi
-        for velocity_filter in self._filters:
-            velocity_filter.reset()
-        self._frozen_answer = None
+        arm_sign, pendulum_sign = self.encoder_signs
+        # The robot's procedure resets it hanging: then the count is the angle from hanging.
+        self._zero = (arm_sign * q0,
+                      pendulum_sign * (q1 - math.pi) if self.pendulum_zero == 'reset' else 0.0)
+        self._frozen_counts = None
+        self._echo = (self._echo[0], 0)  # motorCommand = 0; motorDirection is left as it was
 
-    def measure(self, now_s):
-        """Return the Answer the firmware sends at ``now_s``: quantised, filtered."""
-        if self.frozen and self._frozen_answer is not None:
-            answer = self._frozen_answer
-        else:
-            q0, q1, _, _ = self.state
-            motor = quantise(q0 - self._arm_zero, MOTOR_COUNTS)
-            pendulum = quantise(q1 + math.pi - self._pendulum_zero, PENDULUM_COUNTS)
-            dt = now_s - self._last_answer_s if self._last_answer_s is not None else 0.0
-            velocities = (self._filters[0].update(motor, dt),
-                          self._filters[1].update(pendulum, dt))
-            answer = protocol.Answer(motor, pendulum, velocities[0], velocities[1], 0, False, 0)
-            self._frozen_answer = answer
-        self._last_answer_s = now_s
-        negative, duty = protocol.duty_of(self.duty)
-        stamp = int((now_s - self._boot_s) * 1e6) & 0xFFFFFFFF
-        return protocol.Answer(answer.motor_position, answer.pendulum_position,
-                               answer.motor_velocity, answer.pendulum_velocity, stamp, negative,
-                               duty)
+    def measure(self):
+        """Return the Answer to a packet: what the last loop pass stored, and the command."""
+        motor, pendulum, motor_velocity, pendulum_velocity, stamp = self._stored
+        if self._pid is not None:
+            self._echo = protocol.duty_of(self._pid_duty())
+        return protocol.Answer(motor, pendulum, motor_velocity, pendulum_velocity, stamp,
+                               *self._echo)

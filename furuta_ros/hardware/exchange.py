@@ -43,6 +43,7 @@ from ..core.timing import LatencyHistogram, LoopStats
 
 LINK_COUNTERS = ('exchanges', 'timeouts', 'short_answers', 'bad_answers')
 REQUESTS = ('configure', 'activate', 'deactivate', 'estop', 'reset', 'release', 'stop')
+RESET_SETTLE_S = 10 * 0.005  # ten of the firmware's velocity filter tau (firmware.ino line 52)
 
 
 @dataclass(frozen=True)
@@ -194,6 +195,24 @@ class ExchangeLoop:
             if time.monotonic() >= deadline:
                 raise LinkError(f'no answer to RESET within {self.settings.link_timeout_s:g} s:'
                                 f' {self.client.last_error}')
+        self._settle_velocity_filter()
+
+    def _settle_velocity_filter(self):
+        """
+        Exchange zero duty for RESET_SETTLE_S: the firmware's velocity estimate spikes at RESET.
+
+        RESET zeroes the encoders but not the positions the firmware's filter remembers, so the
+        next loop pass sees the arm jump to zero within microseconds (firmware.ino lines 57 and
+        151): about -190 rad/s per rad the arm was off zero, decaying with tau = 5 ms, which
+        latched a spurious ``runaway`` fault. Ten tau leave e^-10 of it. (More than 500 ms
+        after the last packet the firmware's state had frozen and the jump spreads over that
+        time: no spike.)
+        """
+        zero = protocol.pack_step(False, 0)
+        sent = protocol.Command(protocol.STEP)
+        settled = time.monotonic() + RESET_SETTLE_S
+        while time.monotonic() < settled:
+            self.client.exchange(zero, sent)
 
     def _request_activate(self):
         self.active = True

@@ -43,8 +43,10 @@ class DriverLimits:
     max_pendulum_velocity_radps: float = 60.0
     stale_encoder_s: float = 0.2
     stale_torque_nm: float = 0.05
+    # Upstream's robot (docs/hardware.md, "Directions"): the arm counts as q0, the pendulum
+    # from hanging as pi - q1.
     arm_sign: float = 1.0
-    pendulum_sign: float = 1.0
+    pendulum_sign: float = -1.0
     pendulum_offset_rad: float = math.pi
 
     @classmethod
@@ -73,7 +75,8 @@ def state_from_answer(answer, limits):
     Return (q0, q1, dq0, dq1) of the topic contract from a device answer.
 
     The device counts the pendulum from where it was at RESET (hanging, so upright is +-pi):
-    q1 = wrap(sign * angle - offset), with offset pi; the arm is not wrapped (it turns freely).
+    q1 = wrap(sign * angle - offset), with offset pi (upstream's robot: sign -1, so
+    q1 = wrap(-alpha - pi) for alpha = pi - q1); the arm is not wrapped (it turns freely).
     """
     return (limits.arm_sign * answer.motor_position,
             wrap_angle(limits.pendulum_sign * answer.pendulum_position

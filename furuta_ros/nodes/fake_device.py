@@ -44,7 +44,8 @@ from ..core.params import (load_parameters, ParameterError, require_choice, requ
                            require_int, require_pair)
 from ..core.plant import DEFAULT_PLANT_FILE, PlantParams
 from ..hardware import protocol
-from ..hardware.emulator import DeviceClock, FirmwareEmulator, PENDULUM_ZEROS
+from ..hardware.emulator import (DeviceClock, FirmwareEmulator, PENDULUM_ZEROS,
+                                 UPSTREAM_ENCODER_SIGNS)
 from ..hardware.link import open_pty
 from ..hardware.scheduling import set_cpu_affinity
 
@@ -80,10 +81,13 @@ class FakeDevice(Node):
         self._pin(require_int(values, 'cpu_affinity', -1, os.cpu_count() - 1))
         self._next_truth_s = 0.0
         self.clock = DeviceClock(require_float(values, 'max_step_s', 0.0, 1.0), time.monotonic())
+        signs = require_pair(values, 'encoder_signs', -1.0, 1.0)
+        if any(sign not in (-1.0, 1.0) for sign in signs):
+            raise ParameterError(f'encoder_signs must be 1 or -1 each, got {list(signs)}')
         self.device = FirmwareEmulator(plant, motor, state, now_s=0.0,
                                        pendulum_zero=values['pendulum_zero'],
                                        substep_s=require_float(values, 'substep_s', 1e-6, 0.01),
-                                       held=values['hold_until_torque'])
+                                       held=values['hold_until_torque'], encoder_signs=signs)
         self.parser = protocol.PacketParser()
         self._random = random.Random(values['seed'])
         self._fault, self._fault_left = 'none', 0
@@ -119,7 +123,11 @@ class FakeDevice(Node):
         add('initial_velocities_radps', [0.0, 0.0], '[dq0, dq1] at start')
         add('pendulum_zero', 'hanging', 'where RESET zeroes the pendulum encoder: hanging (the '
                                         "robot's procedure) or reset (where it is)")
-        add('substep_s', 0.0005, 'integration step between packets, s')
+        add('encoder_signs', list(UPSTREAM_ENCODER_SIGNS),
+            "the device's [arm, pendulum] angle per ours: upstream's robot counts the pendulum "
+            'as pi - q1 from hanging ([1, -1]; docs/hardware.md, "Directions")')
+        add('substep_s', 0.0005, 'integration step between packets and period of the '
+                                 "emulated firmware's loop passes, s")
         add('hold_until_torque', True, 'hold the pendulum at its start pose until the first '
                                        'packet with a duty (a hand letting go as the motor '
                                        'engages)')
@@ -259,7 +267,7 @@ class FakeDevice(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.position = [q0, q1]
         msg.velocity = [dq0, dq1]
-        msg.effort = [self.device.motor_torque(self.device.duty, dq0), 0.0]
+        msg.effort = [self.device.torque_nm, 0.0]
         self.truth_pub.publish(msg)
 
     def close(self):
