@@ -333,6 +333,32 @@ def test_a_disconnect_is_a_fault_then_a_reconnect_then_a_reset(rig_factory):
     assert rig.driver.poll() is None  # it never died
 
 
+def test_after_a_fault_the_controller_starts_afresh_when_torque_flows_again(rig_factory):
+    """
+    E-stop mid-balance, the pendulum falls, is set up again, and only the driver is reset.
+
+    The controller saw the driver apply no torque for seconds while it kept learning on the
+    fallen pendulum; it starts afresh when torque flows again, without ``/controller/reset``.
+    """
+    rig = rig_factory(autostart=False, watch_states=False)
+    rig.activate_when_watched()
+    rig.wait_for_push()
+    rig.peer.spin_for(3.0)
+    assert rig.trigger('estop').success
+    rig.peer.spin_for(2.0)  # zero torque: the pendulum falls, the law goes on learning
+    assert rig.peer.call(Trigger, '/fake_device/hold', Trigger.Request()).success
+    assert rig.trigger('reset').success
+    rig.wait_for_push()
+    pushed = seconds(rig.truth[-1])
+    rig.peer.spin_for(8.0)
+    assert 'starts afresh now that torque flows again' in rig.controller.log()
+    errors = [math.degrees(abs(math.remainder(m.position[1], 2 * math.pi)))
+              for m in rig.truth if seconds(m) > pushed + 2.0]
+    assert max(errors) < 45.0, errors[::50]  # caught and held, as after a fresh start
+    level, message, values = rig.wait_for_status(lambda s: 'faults' in s[2])
+    assert values['faults'] == '', message
+
+
 def test_a_runaway_arm_latches_zero_torque(rig_factory):
     rig = rig_factory(max_arm_velocity_radps=0.5)  # the catch from 30 deg moves faster
     level, message, _ = rig.wait_for_status(lambda s: 'runaway' in s[1], 30.0)

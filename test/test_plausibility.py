@@ -16,6 +16,7 @@ from furuta_ros.core.controllers import make_controller, spec_value
 from furuta_ros.core.params import ParameterError
 from furuta_ros.core.plant import check_step, FurutaPlant, PlantParams, rk4_step
 from furuta_ros.core.plausibility import sampling_rate_bound, StampGate, StateBounds
+from furuta_ros.core.plausibility import TorqueBlockWatch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -274,3 +275,19 @@ def test_a_stream_that_jumped_forward_is_followed_after_ten_states():
     assert gate.admit(10**9, None) is None
     outcomes = [gate.admit(100 * 10**9 + k * 10**6, None) is None for k in range(11)]
     assert outcomes == [False] * 9 + [True, True]
+
+
+def test_a_block_of_applied_torque_is_reported_once_torque_flows_again():
+    watch = TorqueBlockWatch(min_blocked=3)
+    # Torque flows: nothing to report; zero applied for a zero command is no block.
+    assert [watch.observe(0.5, 0.5), watch.observe(0.0, 0.0), watch.observe(0.2, 0.0)] == (
+        [None] * 3)
+    # Four states of zero applied torque though the controller commanded: a block.
+    assert [watch.observe(0.0, 1.0) for _ in range(4)] == [None] * 4
+    assert watch.observe(0.3, 1.0) == 4  # torque flows again: reported once
+    assert watch.observe(0.3, 1.0) is None
+    # Shorter blocks (a command in flight) and states without effort are not reported.
+    assert [watch.observe(0.0, 1.0), watch.observe(0.0, 1.0), watch.observe(0.1, 1.0)] == (
+        [None] * 3)
+    assert watch.observe(None, 1.0) is None
+    assert TorqueBlockWatch(0).observe(0.0, 1.0) is None and TorqueBlockWatch(0).blocked == 0

@@ -119,3 +119,36 @@ class StampGate:
         self._old_run = []
         self.last_ns = stamp_ns
         return None
+
+
+class TorqueBlockWatch:
+    """
+    Notice that the plant applies none of the commanded torque, and the moment it applies again.
+
+    The topic contract's effort is the torque actually applied. A driver that holds zero
+    torque (a latched fault, an e-stop, the soft limit) keeps publishing states, and an
+    adaptive law keeps learning from a pendulum it does not drive: after a link fault and
+    ``~/reset`` the dual ANN, trained on the fallen pendulum meanwhile, ran the arm to 6.8 rad.
+    :meth:`observe` returns the length of a block of at least ``min_blocked`` states once
+    torque flows again, for the controller to start afresh.
+    """
+
+    def __init__(self, min_blocked: int):
+        self.min_blocked = min_blocked
+        self.blocked = 0
+
+    def observe(self, applied, commanded: float):
+        """
+        Take a state's applied arm torque (None if it has none) and the last command sent.
+
+        Return the number of blocked states when a block of at least ``min_blocked`` has just
+        ended, else None.
+        """
+        if self.min_blocked <= 0 or applied is None:
+            return None
+        if applied == 0.0:
+            if commanded != 0.0:
+                self.blocked += 1
+            return None
+        blocked, self.blocked = self.blocked, 0
+        return blocked if blocked >= self.min_blocked else None

@@ -59,7 +59,7 @@ from ..core.controllers import (
 from ..core.params import load_parameters, ParameterError, require_choice, require_float
 from ..core.params import require_int
 from ..core.plant import DEFAULT_PLANT_FILE, FRICTION_DEFAULTS, PlantParams
-from ..core.plausibility import sampling_rate_bound, StampGate, StateBounds
+from ..core.plausibility import sampling_rate_bound, StampGate, StateBounds, TorqueBlockWatch
 
 
 MODES = ('balance', 'swingup')
@@ -83,6 +83,9 @@ class ControllerNode(Node):
             require_float(values, 'plausible.max_rate_radps', 1e-3,
                           round(sampling_rate_bound(20000.0), 3)),
             require_float(values, 'plausible.max_arm_angle_rad', 1e-3, ARM_ANGLE_MAX_RAD))
+        self._blocked = TorqueBlockWatch(
+            round(require_float(values, 'reset_after_blocked_s', 0.0, 60.0) * rate))
+        self._blocked_resets = 0
         self._stamps = StampGate(require_float(values, 'plausible.stamp_ahead_s', 0.0, 60.0),
                                  require_int(values, 'plausible.restart_after', 1, 100000),
                                  require_float(values, 'plausible.max_stamp_gap_s', 1e-3, 3600.0))
@@ -160,6 +163,9 @@ class ControllerNode(Node):
         add('plausible.restart_after', 10,
             'this many consistent stamps refused as old or as a jump: the stream restarted')
         add('executor', 'events', 'events (rclpy.experimental.EventsExecutor) or single')
+        add('reset_after_blocked_s', 0.1,
+            'the plant applied none of the commanded torque this long (a driver holding zero '
+            'torque): start the law afresh when torque flows again; 0: never')
         for controller_type in ('dual_ann', 'moreno', 'sicard', 'lqr'):
             prefix = PARAMETER_PREFIX[controller_type]
             for spec in PARAMETER_SPECS[controller_type]:
@@ -195,6 +201,7 @@ class ControllerNode(Node):
         if not self._checked_peers and not self._check_sole_commander():
             return
         self._apply_references(stamp_ns)
+        self._reset_after_a_block(msg.effort)
         stamp_s = stamp_ns * 1e-9
         self._command.data[0] = self.controller.step(stamp_s, *state)
         if self.controller.recoveries != self._recoveries:
@@ -204,6 +211,16 @@ class ControllerNode(Node):
         self._internals.data = [stamp_s] + self.controller.signals
         self.internals_pub.publish(self._internals)
         self.published += 1
+
+    def _reset_after_a_block(self, effort):
+        blocked = self._blocked.observe(effort[0] if len(effort) else None,
+                                        self._command.data[0])
+        if blocked is not None:
+            self.controller.reset()
+            self._blocked_resets += 1
+            self.get_logger().warning(
+                f'the plant applied none of the commanded torque for {blocked} states: '
+                f'{self.controller_type} starts afresh now that torque flows again')
 
     def _clock_ns(self):
         """Return this node's clock in ns, or None under sim time before the first /clock."""
@@ -242,7 +259,8 @@ class ControllerNode(Node):
         law.message = (self.controller.last_recovery if self._recoveries else 'running')
         law.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ('instance', INSTANCE), ('published', self.published), ('rejected', self.rejected),
-            ('last_rejection', self._last_rejection), ('recoveries', self._recoveries))]
+            ('last_rejection', self._last_rejection), ('recoveries', self._recoveries),
+            ('resets_after_blocked_torque', self._blocked_resets))]
         array = DiagnosticArray(status=[law, self._sole_commander.status('controller: command'),
                                         self._one_plant.status('controller: states')])
         array.header.stamp = self.get_clock().now().to_msg()
