@@ -8,6 +8,7 @@ import select
 import threading
 import time
 
+from furuta_ros.analysis import armandpl
 from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.motor import MotorParams
 from furuta_ros.core.plant import DEFAULT_PLANT_FILE, energy, PlantParams
@@ -430,7 +431,8 @@ def test_device_angles_map_to_the_contract():
 
 # -- the whole chain without DDS --
 
-def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.02):
+def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.02,
+              plant=PLANT, motor=None, start_deg=30.0, overrides=None):
     """
     Emulated firmware + the driver's conversions and limits + a controller, at 1 kHz.
 
@@ -439,11 +441,11 @@ def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.
     ``stall_every`` periods the host stands still for ``stall_s`` while the device runs on with
     the last duty. Return (supervisor, device, peak applied torque).
     """
-    motor, limits = MotorParams(), DriverLimits()
+    motor, limits = motor or MotorParams(), DriverLimits()
     supervisor = SafetySupervisor(limits)
-    device = FirmwareEmulator(PLANT, motor, (0.0, math.radians(30.0), 0.0, 0.0), held=True)
+    device = FirmwareEmulator(plant, motor, (0.0, math.radians(start_deg), 0.0, 0.0), held=True)
     answer = device.handle(protocol.Command(protocol.RESET), 0.0)
-    controller = load_controller(controller_type, 1e-3, plant=PLANT)
+    controller = load_controller(controller_type, 1e-3, plant=plant, **(overrides or {}))
     pending = [0.0] * extra_delay
     peak = applied = 0.0
     t = 0.0
@@ -495,3 +497,24 @@ def test_the_loop_delay_and_stalls_each_controller_tolerates():
     assert 'revolution_limit' in supervisor.faults
     supervisor, device, _ = run_chain('lqr', 15.0, 4, stall_every=500, stall_s=0.05)
     assert not supervisor.tripped and upright(device, 10.0)
+
+
+def test_lqr_with_the_derived_weight_balances_the_emulated_robot_behind_its_winding():
+    """
+    The Armandpl/furuta robot's plant, 24 V motor with its 30 ms winding, encoders, firmware.
+
+    Released at 10 deg: LQR with r from the paper's torque margin over gravity
+    (analysis.armandpl.lqr_r_weight, 28.8) holds it; Bryson's rule with the stall torque
+    (r = 0.05) winds the arm past 2 turns.
+    """
+    robot = PlantParams.load('plant_armandpl.yaml')
+    motor = MotorParams.load('motor_armandpl.yaml')
+    r_weight = armandpl.lqr_r_weight(PLANT, robot)
+    assert r_weight == pytest.approx(28.84, rel=1e-3)
+    supervisor, device, peak = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=10.0,
+                                         overrides={'r_weight': r_weight})
+    assert not supervisor.tripped and upright(device, 3.0) and abs(device.state[0]) < 1.0
+    assert peak < motor.stall_torque_nm  # never saturated
+    supervisor, _, _ = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=10.0,
+                                 overrides={'r_weight': 1.0 / motor.stall_torque_nm ** 2})
+    assert 'revolution_limit' in supervisor.faults

@@ -139,3 +139,17 @@ def equivalent_parameters():
             'arm_inertia_kgm2': a - m1 * length ** 2, 'pendulum_mass_kg': m1,
             'pendulum_com_m': l1, 'pendulum_inertia_kgm2': d - b,
             'gravity_mps2': GRAVITY_MPS2}
+
+
+def lqr_r_weight(paper, robot, paper_torque_nm=2.0):
+    """
+    Return the LQR's r for the robot: Bryson's rule with the paper's torque margin over gravity.
+
+    The paper's r = 1 / (2 N m)^2 allows 2 N m, 7.2 times its pendulum's gravity torque
+    amplitude e = m1 g l1. The same margin on the robot is u_max = 2 e_robot / e_paper
+    (0.186 N m), so r = 1 / u_max^2 (28.8). Bryson's rule with the motor's 4.4 N m stall
+    torque instead (r = 0.05), as the QUBE-Servo 2's stall torque was used, gives gains that
+    wind the arm past its revolution limit (test_hardware.py).
+    """
+    u_max = paper_torque_nm * robot.k[4] / paper.k[4]
+    return 1.0 / u_max ** 2
