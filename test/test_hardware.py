@@ -155,8 +155,15 @@ def test_configure_resends_reset_until_the_device_answers(tmp_path, dropped, con
         assert 'no answer to RESET within 1 s' in text
 
 
-def _wall_clock_responder(master, device, stop):
-    """Answer every packet on ``master`` with ``device``, on the wall clock."""
+def _wall_clock_responder(master, device, stop, faults=None):
+    """
+    Answer every packet on ``master`` with ``device``, on the wall clock.
+
+    ``faults``, a dict, maps a fault to how many answers it applies to from now on: ``stray``
+    sends one stray byte before each answer (the host reads them a byte out of step),
+    ``reboot`` (any count) restarts the device's clock.
+    """
+    faults = faults if faults is not None else {}
     parser = protocol.PacketParser()
     start = time.monotonic()
     while not stop.is_set():
@@ -167,8 +174,70 @@ def _wall_clock_responder(master, device, stop):
         except OSError:
             return
         for command in parser.feed(data):
-            answer = device.handle(command, time.monotonic() - start)
-            os.write(master, protocol.pack_answer(answer))
+            now = time.monotonic() - start
+            if faults.pop('reboot', None):
+                device = FirmwareEmulator(device.plant, device.motor, device.state, now_s=now)
+            answer = protocol.pack_answer(device.handle(command, now))
+            if faults.get('stray', 0) > 0:
+                faults['stray'] -= 1
+                answer = b'\x00' + answer
+            os.write(master, answer)
+
+
+def _exchanges_with_a_faulty_device(tmp_path, faults, count):
+    """Return the client and its results of ``count`` zero-duty exchanges, one sound first."""
+    port = str(tmp_path / 'tty')
+    master, slave, _ = open_pty(port)
+    device = FirmwareEmulator(PLANT, initial_state=(0.0, math.pi, 0.0, 0.0))
+    stop = threading.Event()
+    threading.Thread(target=_wall_clock_responder, args=(master, device, stop, faults),
+                     daemon=True).start()
+    link = SerialLink(port)
+    client = DeviceClient(link, timeout_s=0.5)
+    sent, packet = protocol.Command(protocol.STEP), protocol.pack_step(False, 0)
+    try:
+        time.sleep(0.2)  # the device has been up for 200 ms
+        results = [client.exchange(packet, sent)]
+        faults.update(faults.pop('after_first', {}))
+        for _ in range(count):
+            results.append(client.exchange(packet, sent))
+            time.sleep(0.001)
+    finally:
+        stop.set()
+        link.close()
+        os.close(master)
+        os.close(slave)
+    return client, results
+
+
+def test_answers_a_byte_out_of_step_are_refused_however_many_come_in_a_row(tmp_path):
+    """
+    Forty answers in a row read a byte late are all refused; the sound ones after are taken.
+
+    At zero duty early in the device's uptime, such an answer passes every check but the
+    clock's (the bool is the stamp's top byte, the echo the bool and the duty's low byte: all
+    zero); its stamp is the true one times 256.
+    """
+    hanging = FirmwareEmulator(PLANT, initial_state=(0.0, math.pi, 0.0, 0.0))
+    answer = protocol.pack_answer(hanging.handle(protocol.Command(protocol.STEP), 0.05))
+    shifted = protocol.parse_answer(b'\x00' + answer[:-1], protocol.Command(protocol.STEP))
+    assert shifted.timestamp_us == 256 * 50_000
+    client, results = _exchanges_with_a_faulty_device(
+        tmp_path, {'after_first': {'stray': 40}}, 45)
+    assert results[0] is not None
+    assert results[1:41] == [None] * 40 and client.bad_answers == 40
+    assert all(r is not None for r in results[41:])
+    assert 'device clock went from' in client.last_error
+
+
+def test_a_rebooted_device_s_new_clock_is_taken_after_20_ms(tmp_path):
+    """Its stamps start again from zero and count at the host's rate: taken, not refused."""
+    client, results = _exchanges_with_a_faulty_device(
+        tmp_path, {'after_first': {'reboot': 1}}, 60)
+    assert results[0] is not None and results[1] is None
+    refused = results.index(next(r for r in results[1:] if r is not None))
+    assert 3 <= refused <= 40 and all(r is not None for r in results[refused:])
+    assert results[refused].timestamp_us < results[0].timestamp_us
 
 
 def test_configure_lets_the_firmwares_velocity_estimate_settle_after_reset(tmp_path):

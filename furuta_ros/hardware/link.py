@@ -18,7 +18,10 @@ from . import protocol
 
 BAUD = 921600
 MAX_STAMP_STEP_US = 10_000_000  # answers further apart than 10 s belong to another run
-STAMP_REJECTIONS = 3
+# A new device clock counts microseconds at the host's rate. Bytes read one out of step put a
+# timestamp's bytes 8 bits up or down: 256 times too fast or too slow.
+CLOCK_RATE_RANGE = (0.25, 4.0)
+NEW_CLOCK_SPAN_S = 0.02
 
 
 class LinkError(OSError):
@@ -123,8 +126,8 @@ class DeviceClient:
         self.short_answers = 0
         self.bad_answers = 0
         self.last_error = ''
-        self._last_stamp_us = None
-        self._stamp_rejections = 0
+        self._last_stamp = None  # (stamp, host time) of the last answer taken
+        self._new_clock = []  # (stamp, host time) of rejected answers counting in step
 
     def exchange(self, packet, sent=None):
         """Send one packet, return its checked Answer or None."""
@@ -142,28 +145,60 @@ class DeviceClient:
             return None
         try:
             answer = protocol.parse_answer(data, sent)
-            self._check_stamp(answer.timestamp_us)
+            self._check_stamp(answer.timestamp_us, time.monotonic())
         except protocol.ProtocolError as error:
             self.bad_answers += 1
             self.last_error = str(error)
             return None
         return answer
 
-    def _check_stamp(self, stamp_us):
+    def _check_stamp(self, stamp_us, wall_s):
         """
-        Raise ProtocolError unless the device clock moved forward by less than MAX_STAMP_STEP_US.
+        Raise ProtocolError unless the device clock moved forward, and no faster than the host's.
 
-        Bytes read out of step rarely make a timestamp just after the last one. A device that
-        rebooted starts its clock again: after a few rejections the new clock is taken.
+        Answers shifted by a byte, which can pass every other check at zero duty, carry a
+        stamp 256 times too large or too small. A device that rebooted starts its clock
+        again: its clock is taken once the refused answers have counted forward at the host's
+        rate (CLOCK_RATE_RANGE) for NEW_CLOCK_SPAN_S.
         """
-        last = self._last_stamp_us
-        if last is not None and not 0 < (stamp_us - last) % 2 ** 32 < MAX_STAMP_STEP_US and (
-                self._stamp_rejections < STAMP_REJECTIONS):
-            self._stamp_rejections += 1
-            raise protocol.ProtocolError(f'device clock went from {last} to {stamp_us} us: '
-                                         'out of step')
-        self._stamp_rejections = 0
-        self._last_stamp_us = stamp_us
+        last = self._last_stamp
+        if last is None or _in_step(last, (stamp_us, wall_s)):
+            self._accept_clock(stamp_us, wall_s)
+            return
+        candidates = self._new_clock
+        if candidates and not _in_step(candidates[-1], (stamp_us, wall_s)):
+            candidates.clear()
+        candidates.append((stamp_us, wall_s))
+        if _counts_at_host_rate(candidates[0], candidates[-1]):
+            self._accept_clock(stamp_us, wall_s)
+            return
+        raise protocol.ProtocolError(f'device clock went from {last[0]} to {stamp_us} us: '
+                                     'out of step')
+
+    def _accept_clock(self, stamp_us, wall_s):
+        self._new_clock = []
+        self._last_stamp = (stamp_us, wall_s)
+
+
+# The host reads an answer up to about a millisecond after the device stamped it.
+READ_SLACK_US = 1000.0
+
+
+def _in_step(earlier, later):
+    """Return True if the device clock can go from (stamp, host time) ``earlier`` to ``later``."""
+    step_us = (later[0] - earlier[0]) % 2 ** 32
+    wall_us = max(0.0, (later[1] - earlier[1]) * 1e6)
+    return 0 < step_us < min(MAX_STAMP_STEP_US, CLOCK_RATE_RANGE[1] * wall_us + READ_SLACK_US)
+
+
+def _counts_at_host_rate(first, last):
+    """Return True if (stamp, host time) ``first`` to ``last`` span a new clock at host rate."""
+    wall_us = (last[1] - first[1]) * 1e6
+    if wall_us < NEW_CLOCK_SPAN_S * 1e6:
+        return False
+    step_us = (last[0] - first[0]) % 2 ** 32
+    low, high = CLOCK_RATE_RANGE
+    return low * wall_us - READ_SLACK_US <= step_us <= high * wall_us + READ_SLACK_US
 
 
 def open_pty(link_path):
