@@ -23,6 +23,9 @@ hardware_driver:
     max_pendulum_velocity_radps: 60.0
     stale_encoder_s: 0.2        # positions frozen this long under torque -> latched fault
     stale_torque_nm: 0.05
+    torque_gate: catch          # catch | catch_or_hanging (swing-up) | off (docs/hardware.md)
+    catch_window_deg: 15.0      # no torque until the pendulum is this close to upright...
+    release_deg: 45.0           # ...and none again once it is this far: a hand never meets the arm
     arm_sign: 1.0               # device direction -> ours (docs/hardware.md, "Directions"):
     pendulum_sign: -1.0         # upstream's robot counts the pendulum as pi - q1 from hanging
     pendulum_offset_rad: 3.141592653589793   # device angle of upright (zero = hanging)

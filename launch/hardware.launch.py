@@ -1,7 +1,7 @@
 """
 Launch the controller against the real robot (Armandpl/furuta) or its emulator.
 
-    ros2 launch furuta_ros hardware.launch.py port:=/dev/ttyACM0 controller_type:=dual_ann
+    ros2 launch furuta_ros hardware.launch.py port:=/dev/ttyACM0
     ros2 launch furuta_ros hardware.launch.py fake:=true port:=/tmp/furuta_fake_device
 
 The nodes and their parameters come from furuta_ros.tools.compose.hardware_graph, with the
@@ -13,7 +13,8 @@ before it exits. The arguments are listed below (``... hardware.launch.py -s``).
 
 ARGUMENTS = (
     ('port', '/dev/ttyACM0', 'serial port (or the fake device symlink)'),
-    ('controller_type', 'dual_ann', 'dual_ann, sign, shl, moreno, sicard or lqr'),
+    ('controller_type', '', "dual_ann, sign, shl, moreno, sicard or lqr; '': the robot's "
+                            '(config/controller_armandpl.yaml: lqr)'),
     ('fake', 'false', 'true: start fake_device at the port'),
     ('autostart', 'true', 'configure and activate the driver at start'),
     ('params_file', '', 'one more parameter file for every node'),
@@ -26,7 +27,8 @@ def _graph(arg):
     from furuta_ros.tools.compose import hardware_graph
     from furuta_ros.tools.launch_graph import files, flag
     return hardware_graph(
-        port=arg['port'], controller=arg['controller_type'], fake=flag(arg['fake'], 'fake'),
+        port=arg['port'], controller=arg['controller_type'] or None,
+        fake=flag(arg['fake'], 'fake'),
         autostart=flag(arg['autostart'], 'autostart'), params_files=files(arg['params_file']),
         record=arg['bag'] if flag(arg['record'], 'record') else None)
 

@@ -8,10 +8,12 @@ import select
 import threading
 import time
 
-from furuta_ros.analysis import armandpl
+from furuta_ros.analysis import armandpl, qube
 from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.motor import MotorParams
+from furuta_ros.core.params import load_parameters, ParameterError
 from furuta_ros.core.plant import DEFAULT_PLANT_FILE, energy, PlantParams
+from furuta_ros.core.simulate import Scenario, simulate
 from furuta_ros.hardware import protocol
 from furuta_ros.hardware.emulator import (DeviceClock, FirmwareEmulator, MOTOR_COUNTS,
                                           PENDULUM_COUNTS, quantise, VelocityFilter)
@@ -451,12 +453,55 @@ def test_motor_model_inverts_and_saturates():
 def test_supervisor_zeroes_stale_saturates_and_limits_the_arm():
     supervisor = SafetySupervisor(DriverLimits(max_torque_nm=2.0, command_timeout_s=0.05,
                                                arm_soft_limit_rad=3.0))
+    supervisor.observe((0.0, 0.0, 0.0, 0.0), 0.0, 0.0)  # upright: the torque gate opens
     assert supervisor.torque(1.0, 0.01, 0.0) == 1.0
     assert supervisor.torque(5.0, 0.01, 0.0) == 2.0
     assert supervisor.torque(1.0, 0.06, 0.0) == 0.0 and 'stale_command' in supervisor.warnings
     assert supervisor.torque(1.0, 0.01, 3.5) == 0.0  # outward at +3.5 rad
     assert supervisor.torque(-1.0, 0.01, 3.5) == -1.0  # back towards the centre
     assert supervisor.torque(None, None, 0.0) == 0.0
+
+
+def gate_passes(supervisor, q1_deg, dq1=0.0):
+    """Observe the pendulum at ``q1_deg``; return True if a torque reaches the motor."""
+    supervisor.observe((0.0, math.radians(q1_deg), 0.0, dq1), 0.0, 0.0)
+    return supervisor.torque(0.1, 0.0, 0.0) == 0.1
+
+
+def test_the_torque_gate_waits_for_the_catch_window_and_closes_after_a_fall():
+    """A hand lifts the pendulum from hanging: no torque until it is within 15 deg."""
+    supervisor = SafetySupervisor(DriverLimits())
+    lifted = [gate_passes(supervisor, q1) for q1 in (180.0, 120.0, 60.0, 20.0, 15.5)]
+    assert lifted == [False] * 5
+    assert 'within 15 deg of upright' in supervisor.warnings['torque_gate']
+    assert gate_passes(supervisor, 14.0) and 'torque_gate' not in supervisor.warnings
+    assert gate_passes(supervisor, -44.0)  # balancing, knocked: still driven
+    assert not gate_passes(supervisor, -46.0)  # fallen: released
+    assert not gate_passes(supervisor, -30.0)  # a hand brings it back: not yet
+    assert gate_passes(supervisor, 10.0)
+    supervisor.reset()
+    assert not supervisor.gate  # activation and ~/reset close it
+    assert gate_passes(supervisor, 5.0)
+
+
+def test_the_swing_up_gate_opens_on_a_pendulum_hanging_still_and_stays_open():
+    supervisor = SafetySupervisor(DriverLimits(torque_gate='catch_or_hanging'))
+    assert not gate_passes(supervisor, 175.0, dq1=2.0)  # still swinging
+    assert not gate_passes(supervisor, 150.0)  # held by a hand, 30 deg off hanging
+    assert gate_passes(supervisor, -172.0)
+    assert all(gate_passes(supervisor, q1, 5.0) for q1 in (120.0, 90.0, -60.0, 0.0))
+    off = SafetySupervisor(DriverLimits(torque_gate='off'))
+    assert gate_passes(off, 90.0)
+
+
+@pytest.mark.parametrize('values, message', [
+    ({'torque_gate': 'open'}, 'torque_gate must be one of catch, catch_or_hanging, off'),
+    ({'catch_window_deg': 30.0, 'release_deg': 20.0}, 'release_deg must be >= catch_window'),
+    ({'catch_window_deg': 0.0}, 'catch_window_deg'),
+])
+def test_bad_torque_gate_parameters_are_refused(values, message):
+    with pytest.raises(ParameterError, match=message):
+        DriverLimits.from_parameters(values)
 
 
 @pytest.mark.parametrize('state, fault', [
@@ -470,7 +515,9 @@ def test_supervisor_latches_limits_until_reset(state, fault):
     assert fault in supervisor.faults and supervisor.torque(1.0, 0.0, 0.0) == 0.0
     supervisor.observe((0.0, 0.0, 0.0, 0.0), 0.001, 0.0)  # back in range: still latched
     assert supervisor.tripped
-    assert fault in supervisor.reset() and supervisor.torque(1.0, 0.0, 0.0) == 1.0
+    assert fault in supervisor.reset() and supervisor.torque(1.0, 0.0, 0.0) == 0.0  # gate
+    supervisor.observe((0.0, 0.0, 0.0, 0.0), 0.002, 0.0)
+    assert supervisor.torque(1.0, 0.0, 0.0) == 1.0
 
 
 def test_supervisor_detects_frozen_encoders_only_under_torque():
@@ -501,7 +548,8 @@ def test_device_angles_map_to_the_contract():
 # -- the whole chain without DDS --
 
 def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.02,
-              plant=PLANT, motor=None, start_deg=30.0, overrides=None):
+              plant=PLANT, motor=None, start_deg=30.0, overrides=None,
+              files=('controller.yaml',)):
     """
     Emulated firmware + the driver's conversions and limits + a controller, at 1 kHz.
 
@@ -510,11 +558,14 @@ def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.
     ``stall_every`` periods the host stands still for ``stall_s`` while the device runs on with
     the last duty. Return (supervisor, device, peak applied torque).
     """
-    motor, limits = motor or MotorParams(), DriverLimits()
+    motor = motor or MotorParams()
+    # The paper's catch from 30 deg: the torque gate's window opened to the start.
+    limits = DriverLimits(catch_window_deg=max(DriverLimits.catch_window_deg, start_deg + 5.0))
     supervisor = SafetySupervisor(limits)
     device = FirmwareEmulator(plant, motor, (0.0, math.radians(start_deg), 0.0, 0.0), held=True)
     answer = device.handle(protocol.Command(protocol.RESET), 0.0)
-    controller = load_controller(controller_type, 1e-3, plant=plant, **(overrides or {}))
+    controller = load_controller(controller_type, 1e-3, plant=plant, files=files,
+                                 **(overrides or {}))
     pending = [0.0] * extra_delay
     peak = applied = 0.0
     t = 0.0
@@ -568,22 +619,60 @@ def test_the_loop_delay_and_stalls_each_controller_tolerates():
     assert not supervisor.tripped and upright(device, 10.0)
 
 
-def test_lqr_with_the_derived_weight_balances_the_emulated_robot_behind_its_winding():
+ROBOT_FILES = ('controller.yaml', 'controller_armandpl.yaml')
+
+
+def test_the_robot_s_gains_are_the_derived_ones():
+    """config/controller_armandpl.yaml holds what analysis derives from the two plants."""
+    robot = PlantParams.load('plant_armandpl.yaml')
+    values = load_parameters(ROBOT_FILES, 'controller')
+    assert values['lqr.r_weight'] == pytest.approx(armandpl.lqr_r_weight(PLANT, robot),
+                                                   rel=1e-3)
+    derived = qube.derived_gains(PLANT, robot, MotorParams.load(
+        'motor_armandpl.yaml').stall_torque_nm)
+    assert values['dual_ann.arm_rate_weight'] == pytest.approx(derived['rho'], rel=1e-3)
+    assert values['dual_ann.torque_scale'] == pytest.approx(derived['torque_scale'], rel=1e-3)
+
+
+@pytest.mark.parametrize('start_deg', [5.0, 14.9])
+def test_the_robot_s_lqr_balances_the_emulated_robot_behind_its_winding(start_deg):
     """
     The Armandpl/furuta robot's plant, 24 V motor with its 30 ms winding, encoders, firmware.
 
-    Released at 10 deg: LQR with r from the paper's torque margin over gravity
-    (analysis.armandpl.lqr_r_weight, 28.8) holds it; Bryson's rule with the stall torque
-    (r = 0.05) winds the arm past 2 turns.
+    Released inside the torque gate's window, up to its edge: LQR with r from the paper's
+    torque margin over gravity (analysis.armandpl.lqr_r_weight, 28.8) holds it, with the
+    file's 0.5 N m limit and without; Bryson's rule with the stall torque (r = 0.05) needs
+    the limit: without it, the arm winds past 2 turns.
     """
     robot = PlantParams.load('plant_armandpl.yaml')
     motor = MotorParams.load('motor_armandpl.yaml')
-    r_weight = armandpl.lqr_r_weight(PLANT, robot)
-    assert r_weight == pytest.approx(28.84, rel=1e-3)
-    supervisor, device, peak = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=10.0,
-                                         overrides={'r_weight': r_weight})
-    assert not supervisor.tripped and upright(device, 3.0) and abs(device.state[0]) < 1.0
-    assert peak < motor.stall_torque_nm  # never saturated
-    supervisor, _, _ = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=10.0,
-                                 overrides={'r_weight': 1.0 / motor.stall_torque_nm ** 2})
+    for limit in (None, math.inf):
+        supervisor, device, _ = run_chain(
+            'lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg, files=ROBOT_FILES,
+            overrides={} if limit is None else {'max_torque_nm': limit})
+        assert not supervisor.tripped and upright(device, 1.0) and abs(device.state[0]) < 1.0
+    supervisor, _, _ = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg,
+                                 files=ROBOT_FILES,
+                                 overrides={'r_weight': 1.0 / motor.stall_torque_nm ** 2,
+                                            'max_torque_nm': math.inf})
     assert 'revolution_limit' in supervisor.faults
+
+
+def test_the_dual_ann_s_derived_gains_hold_the_robot_behind_an_ideal_torque_source_only():
+    """
+    The QUBE-Servo 2's derivation on the robot's plant: held offline, lost on the chain.
+
+    On the chain the law sees the firmware's arm rate (400 counts per turn through a 5 ms
+    filter, steps of 3 rad/s) and its torque reaches the arm through the motor's back-EMF
+    compensation at that rate and the 30 ms winding (docs/hardware.md, "Gains for the robot").
+    """
+    robot = PlantParams.load('plant_armandpl.yaml')
+    start = (0.0, math.radians(10.0), 0.0, 0.0)
+    scenario = Scenario(name='robot', duration_s=6.0, initial_state=start,
+                        plant_files=('plant_armandpl.yaml',))
+    controller = load_controller('dual_ann', 1e-3, plant=robot, files=ROBOT_FILES)
+    assert not simulate(robot, controller, scenario).fell
+    supervisor, device, _ = run_chain('dual_ann', 6.0, plant=robot,
+                                      motor=MotorParams.load('motor_armandpl.yaml'),
+                                      start_deg=10.0, files=ROBOT_FILES)
+    assert not upright(device, 45.0)

@@ -14,6 +14,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from furuta_ros.bag.reader import BagReader
+from furuta_ros.core.plant import DEFAULT_PLANT_FILE
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 import pytest
@@ -27,6 +28,9 @@ from .graph_helpers import Graph, lease, next_domain, PauseProbe, Peer
 
 OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                      reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+PAPER_FAKE_FILES = ('fake_device.yaml', DEFAULT_PLANT_FILE, 'fake_device_paper.yaml')
 
 
 def seconds(msg):
@@ -56,7 +60,8 @@ class Rig:
         # out only its own stops, so on another core it ran on with the last duty while the
         # loop that drives it stood still (a stop no bare-metal host makes; docs/hardware.md).
         core = os.cpu_count() - 1
-        self.fake = self.graph.start('fake_device', ('fake_device.yaml',), port=self.port,
+        # The paper's pendulum at the paper's start (30 deg), held until the motor pushes.
+        self.fake = self.graph.start('fake_device', PAPER_FAKE_FILES, port=self.port,
                                      **{'cpu_affinity': core, **(fake_params or {})})
         self.controller = self.graph.start(
             'controller', ('controller.yaml',),
@@ -64,7 +69,8 @@ class Rig:
         self.driver = self.graph.start('hardware_driver', ('hardware_driver.yaml',),
                                        port=self.port, autostart=autostart,
                                        stats_period_s=0.2,
-                                       **{'cpu_affinity': core, **driver_params})
+                                       **{'cpu_affinity': core,
+                                          'catch_window_deg': 35.0, **driver_params})
 
     def driver_status(self):
         """Return (level, message, values) of the newest driver diagnostics, or None."""

@@ -381,16 +381,24 @@ def test_a_furuta_ros_run_mistake_is_one_line_and_exit_2(tmp_path, args, says):
 
 def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_env, commands,
                                                                        tmp_path):
-    """hardware.launch.py fake:=true autostart:=false; configure, activate; LQR balances."""
+    """
+    hardware.launch.py fake:=true autostart:=false with the package's defaults: the robot.
+
+    Upstream's robot emulated (its plant, motor and winding, encoder directions), the
+    pendulum held by hand 10 deg from upright, inside the torque gate's window; configure,
+    activate: the robot's gains (config/controller_armandpl.yaml, LQR) catch and hold it.
+    """
     env, domain = domain_env
     port = tmp_path / 'ttyFURUTA'
     core = os.cpu_count() - 1
-    pinned = tmp_path / 'pinned.yaml'  # the rig of test_hardware_graph.py: one core for both
-    pinned.write_text(f'fake_device:\n  ros__parameters:\n    cpu_affinity: {core}\n'
-                      f'hardware_driver:\n  ros__parameters:\n    cpu_affinity: {core}\n')
+    setup = tmp_path / 'setup.yaml'  # the rig of test_hardware_graph.py: one core for both
+    setup.write_text(f'fake_device:\n  ros__parameters:\n    cpu_affinity: {core}\n'
+                     f'    initial_positions_rad: [0.0, {math.radians(10.0)}]\n'
+                     '    hold_until_torque: true\n'
+                     f'hardware_driver:\n  ros__parameters:\n    cpu_affinity: {core}\n')
     launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
-                      f'port:={port}', 'controller_type:=lqr', 'autostart:=false',
-                      f'params_file:={pinned}', env=env, name='launch')
+                      f'port:={port}', 'autostart:=false', f'params_file:={setup}', env=env,
+                      name='launch')
     _wait_for_node(env, '/hardware_driver')
     peer = Peer(domain)
     try:
@@ -406,15 +414,14 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
         peer.close()
     assert ros2(env, 'lifecycle', 'get', '/hardware_driver').stdout.startswith('active')
     errors = [math.degrees(abs(math.remainder(m.position[1], 2 * math.pi))) for m in truth]
-    assert len(errors) > 400 and errors[0] > 25.0, errors[:5]  # held at 30 deg until the push
-    caught = next((k for k, error in enumerate(errors) if error < 2.0), None)
-    assert caught is not None, errors[::20]
-    held = sorted(errors[caught + 200:])  # 2 s after the catch (100 Hz): the overshoot is over
+    assert len(errors) > 400 and errors[0] > 9.0, errors[:5]  # held at 10 deg until the push
+    caught = next((k for k, error in enumerate(errors) if error < 1.0), None)
+    assert caught is not None, (errors[::20], launch.output()[-3000:])
+    held = sorted(errors[caught + 200:])  # 2 s after the catch (100 Hz)
     assert len(held) > 300, len(held)
-    print(f'caught {caught / 100:.2f} s after configure; then median '
+    print(f'caught {caught / 100:.2f} s after activate; then median '
           f'{held[len(held) // 2]:.2f} deg, max {held[-1]:.1f} deg')
-    # The bounds of test_hardware_graph.py's end-to-end test for LQR.
-    assert held[-1] < 45.0 and held[len(held) // 2] < 1.0, errors[::25]
+    assert held[-1] < 15.0 and held[len(held) // 2] < 1.0, errors[::25]
     _reset_succeeds(env, '/controller/reset', '/hardware_driver/reset')
     log = _ctrl_c_ends_cleanly(launch)
     assert '[hardware_driver]: done:' in log

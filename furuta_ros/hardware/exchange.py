@@ -216,6 +216,7 @@ class ExchangeLoop:
 
     def _request_activate(self):
         self.active = True
+        self.supervisor.close_gate()
         return True, 'torque enabled'
 
     def _request_deactivate(self):
@@ -349,6 +350,7 @@ class ExchangeLoop:
                    'reconnects': self.reconnects, 'published_states': self.published,
                    'waited_for_command': self.waited,
                    'active': self.active, 'configured': self.configured, 'pid': os.getpid(),
+                   'torque_gate': supervisor.gate or 'closed',
                    'scheduling': self.scheduling, 'cpus': self.cpus,
                    **counters}
         summary = self.stats.summary()

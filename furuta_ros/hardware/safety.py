@@ -13,7 +13,12 @@ Every rule that zeroes the torque is here, so it is tested without a graph:
 - latched faults, zero torque until ``reset()``: the revolution limit (|q0| beyond
   ``revolution_limit`` turns: the cable winds up), a runaway velocity of either joint, stale
   encoders (both positions unchanged for ``stale_encoder_s`` while at least ``stale_torque_nm``
-  was commanded: a motor that pushes and nothing moves), a lost link, and the e-stop.
+  was commanded: a motor that pushes and nothing moves), a lost link, and the e-stop;
+- the torque gate (``torque_gate``): with ``catch``, no torque until the pendulum is within
+  ``catch_window_deg`` of upright, and none again once it is beyond ``release_deg``, so that a
+  hand lifting the pendulum never meets a driven arm; ``catch_or_hanging`` also opens it, for
+  the swing-up, when the pendulum hangs still within ``catch_window_deg`` of hanging, and then
+  keeps it open; ``off`` passes every torque. Activation and ``reset()`` close it.
 """
 
 from dataclasses import dataclass, fields
@@ -28,7 +33,12 @@ from ..core.params import ParameterError, require_float
 # carry (core.plausibility).
 _HIGHEST = {'max_torque_nm': 1e4, 'command_timeout_s': 60.0, 'arm_soft_limit_rad': 1e6,
             'revolution_limit': 1e5, 'max_arm_velocity_radps': 1e4,
-            'max_pendulum_velocity_radps': 1e4, 'stale_encoder_s': 60.0, 'stale_torque_nm': 1e4}
+            'max_pendulum_velocity_radps': 1e4, 'stale_encoder_s': 60.0, 'stale_torque_nm': 1e4,
+            'catch_window_deg': 180.0, 'release_deg': 180.0}
+TORQUE_GATES = ('catch', 'catch_or_hanging', 'off')
+# Hanging still: what a pendulum left to hang for a moment does (its swing from a 15 deg
+# release is 0.8 rad/s at the bottom on upstream's robot).
+HANGING_RATE_RADPS = 0.5
 
 
 @dataclass(frozen=True)
@@ -48,6 +58,9 @@ class DriverLimits:
     arm_sign: float = 1.0
     pendulum_sign: float = -1.0
     pendulum_offset_rad: float = math.pi
+    catch_window_deg: float = 15.0
+    release_deg: float = 45.0
+    torque_gate: str = 'catch'
 
     @classmethod
     def from_parameters(cls, values):
@@ -60,6 +73,11 @@ class DriverLimits:
                 value = require_float(values, name, default=getattr(defaults, name))
                 if value not in (-1.0, 1.0):
                     raise ParameterError(f'{name} must be 1 or -1, got {value}')
+            elif name == 'torque_gate':
+                value = str(values.get(name, defaults.torque_gate))
+                if value not in TORQUE_GATES:
+                    raise ParameterError(f'torque_gate must be one of {", ".join(TORQUE_GATES)}, '
+                                         f'got {value!r}')
             elif name == 'pendulum_offset_rad':
                 value = require_float(values, name, -2.0 * math.pi, 2.0 * math.pi,
                                       default=getattr(defaults, name))
@@ -67,6 +85,8 @@ class DriverLimits:
                 value = require_float(values, name, 0.0, _HIGHEST[name],
                                       default=getattr(defaults, name), inclusive=False)
             kwargs[name] = value
+        if kwargs['release_deg'] < kwargs['catch_window_deg']:
+            raise ParameterError('release_deg must be >= catch_window_deg')
         return cls(**kwargs)
 
 
@@ -97,6 +117,7 @@ class SafetySupervisor:
         self._positions = None
         self._unchanged_since = None
         self._pushing_since = None
+        self.gate = None  # None (closed), 'upright' or 'hanging': where it opened
 
     @property
     def tripped(self):
@@ -112,12 +133,31 @@ class SafetySupervisor:
         cleared = dict(self.faults)
         self.faults.clear()
         self._unchanged_since = self._pushing_since = None
+        self.close_gate()
         return cleared
+
+    def close_gate(self):
+        """No torque until the pendulum next enters the window (torque_gate)."""
+        self.gate = None
+
+    def _update_gate(self, q1, dq1):
+        limits = self.limits
+        from_upright = abs(math.degrees(q1))
+        if self.gate == 'upright' and from_upright > limits.release_deg:
+            self.gate = None
+        if self.gate is not None:
+            return
+        if from_upright <= limits.catch_window_deg:
+            self.gate = 'upright'
+        elif (limits.torque_gate == 'catch_or_hanging' and abs(dq1) <= HANGING_RATE_RADPS
+              and 180.0 - from_upright <= limits.catch_window_deg):
+            self.gate = 'hanging'
 
     def observe(self, state, now_s, last_torque_nm):
         """Check a new measured state (contract units) for the latched faults."""
         q0, q1, dq0, dq1 = state
         limits = self.limits
+        self._update_gate(q1, dq1)
         if abs(q0) > 2.0 * math.pi * limits.revolution_limit:
             self.latch('revolution_limit', f'arm at {q0:.2f} rad, beyond '
                                            f'{limits.revolution_limit:g} turns')
@@ -144,9 +184,15 @@ class SafetySupervisor:
 
     def torque(self, wanted_nm, command_age_s, arm_angle_rad):
         """Return the torque allowed through (before the motor's own limit), N m."""
-        self.warnings.pop('stale_command', None)
-        self.warnings.pop('arm_soft_limit', None)
+        for name in ('stale_command', 'arm_soft_limit', 'torque_gate'):
+            self.warnings.pop(name, None)
         if self.faults:
+            return 0.0
+        if self.gate is None and self.limits.torque_gate != 'off' and wanted_nm:
+            self.warnings['torque_gate'] = (
+                f'no torque until the pendulum is within {self.limits.catch_window_deg:g} deg '
+                'of upright' + (' or hangs still' if self.limits.torque_gate == 'catch_or_hanging'
+                                else ''))
             return 0.0
         if wanted_nm is None or command_age_s is None or (
                 command_age_s > self.limits.command_timeout_s):

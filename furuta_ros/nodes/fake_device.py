@@ -5,7 +5,10 @@ The pseudo-terminal's slave is reachable through the symlink ``port`` (default
 ``/tmp/furuta_fake_device``): point the hardware driver's ``port`` at it as at ``/dev/ttyACM0``.
 Packets and answers are the device's byte for byte (furuta_ros.hardware.protocol); the physics
 is furuta_ros.hardware.emulator (our core plant in real time, the motor model, encoder
-quantisation, the velocity filter, the 500 ms watchdog, RESET).
+quantisation, the velocity filter, the 500 ms watchdog, RESET). By default it is upstream's
+robot as built (config/plant_armandpl.yaml, config/motor_armandpl.yaml with its winding), its
+pendulum hanging at rest; ``hold_until_torque`` holds a start pose by hand until the motor
+first pushes.
 
 Faults on request, with ``ros2 param set /fake_device fault <kind>`` at runtime:
 ``garbage`` (random bytes before the next ``fault_count`` answers), ``drop`` (no answer to the
@@ -42,7 +45,7 @@ from ..core.controllers import ARM_ANGLE_MAX_RAD
 from ..core.motor import MotorParams
 from ..core.params import (load_parameters, ParameterError, require_choice, require_float,
                            require_int, require_pair)
-from ..core.plant import DEFAULT_PLANT_FILE, PlantParams
+from ..core.plant import PlantParams
 from ..hardware import protocol
 from ..hardware.emulator import (DeviceClock, FirmwareEmulator, PENDULUM_ZEROS,
                                  UPSTREAM_ENCODER_SIGNS)
@@ -50,6 +53,7 @@ from ..hardware.link import open_pty
 from ..hardware.scheduling import set_cpu_affinity
 
 FAULTS = ('none', 'garbage', 'drop', 'truncate', 'frozen_encoder', 'disconnect')
+PLANT_FILE = 'plant_armandpl.yaml'  # the robot it emulates: its plant and motor
 MOTOR_FILE = 'motor_armandpl.yaml'
 IDLE_TICK_S = 0.002  # the loop turns (and the physics advances) at least this often
 
@@ -118,7 +122,7 @@ class FakeDevice(Node):
 
         add('port', '/tmp/furuta_fake_device', 'symlink to the pseudo-terminal (the driver opens '
                                                'it as a serial port)')
-        add('initial_positions_rad', [0.0, math.radians(30.0)],
+        add('initial_positions_rad', [0.0, math.pi],
             '[q0, q1] at start, our convention (q1 = 0 upright)')
         add('initial_velocities_radps', [0.0, 0.0], '[dq0, dq1] at start')
         add('pendulum_zero', 'hanging', 'where RESET zeroes the pendulum encoder: hanging (the '
@@ -128,9 +132,9 @@ class FakeDevice(Node):
             'as pi - q1 from hanging ([1, -1]; docs/hardware.md, "Directions")')
         add('substep_s', 0.0005, 'integration step between packets and period of the '
                                  "emulated firmware's loop passes, s")
-        add('hold_until_torque', True, 'hold the pendulum at its start pose until the first '
-                                       'packet with a duty (a hand letting go as the motor '
-                                       'engages)')
+        add('hold_until_torque', False, 'hold the pendulum at its start pose until the '
+                                        'first packet with a duty (a hand letting go as the '
+                                        'motor engages)')
         add('fault', 'none', f'inject a fault: one of {", ".join(FAULTS)}', read_only=False)
         add('fault_count', 3, 'answers a garbage, drop or truncate fault affects',
             read_only=False)
@@ -143,8 +147,8 @@ class FakeDevice(Node):
             'emulator, not simulated; 0 = wall time (furuta_ros.hardware.emulator.DeviceClock)')
         add('cpu_affinity', -1, "pin the emulator to this CPU core; the driver's "
                                 'cpu_affinity on the same core stops both together (-1: any)')
-        for name, value in load_parameters([DEFAULT_PLANT_FILE], 'fake_device').items():
-            add(name, value, f'plant parameter (default from {DEFAULT_PLANT_FILE})')
+        for name, value in load_parameters([PLANT_FILE], 'fake_device').items():
+            add(name, value, f'plant parameter (default from {PLANT_FILE})')
         for name, value in load_parameters([MOTOR_FILE], 'fake_device').items():
             add(name, value, f'motor parameter (default from {MOTOR_FILE})')
         return names

@@ -122,8 +122,9 @@ class HardwareDriver(LifecycleNode):
         add('cpu_affinity', -1, 'pin the exchange loop to this CPU core (-1: any core)')
         defaults = DriverLimits()
         for name in DriverLimits.__dataclass_fields__:
-            add(name, float(getattr(defaults, name)), 'safety limit or angle convention '
-                                                      '(furuta_ros.hardware.safety)')
+            value = getattr(defaults, name)
+            add(name, value if isinstance(value, str) else float(value),
+                'safety limit, torque gate or angle convention (furuta_ros.hardware.safety)')
         for name, value in load_parameters([MOTOR_FILE], 'hardware_driver').items():
             add(name, value, f'motor parameter (default from {MOTOR_FILE})')
         return names

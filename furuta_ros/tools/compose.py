@@ -37,7 +37,7 @@ from ..core.plant import plant_reading_file, READINGS
 # The model parameters a ``/**`` file gives, and the nodes that declare them.
 MODEL_PREFIXES = ('plant.', 'friction.', 'motor.')
 # test_compose.py checks this table against what each node declares.
-MODEL_PARAMETERS = {'plant_simulator': MODEL_PREFIXES, 'fake_device': ('plant.', 'motor.'),
+MODEL_PARAMETERS = {'plant_simulator': MODEL_PREFIXES, 'fake_device': MODEL_PREFIXES,
                     'controller': ('plant.', 'friction.'), 'hardware_driver': ('motor.',)}
 MODES = ('realtime', 'lockstep')
 PLANTS = ('plant_simulator', 'hardware_driver')
@@ -226,20 +226,27 @@ def sim_graph(scenario='nominal', controller='dual_ann', mode='realtime', durati
     return _finish(nodes, extra, remaps)
 
 
-def hardware_graph(port='/dev/ttyACM0', controller='dual_ann', fake=False, autostart=True,
+# The controller on the robot: its model (LQR and the swing-up are designed on it) and gains.
+ROBOT_CONTROLLER_FILES = ('plant_armandpl.yaml', 'controller.yaml', 'controller_armandpl.yaml')
+
+
+def hardware_graph(port='/dev/ttyACM0', controller=None, fake=False, autostart=True,
                    params_files=(), record=None, extra=None, remaps=None):
     """
     Return the NodeSpecs of a run on the robot (or on ``fake_device``), the driver last.
 
+    :param controller: the controller type; None: the robot's (config/controller_armandpl.yaml).
     :param fake: start ``fake_device`` at ``port`` too.
     :param autostart: the driver configures and activates itself; False leaves it to
         ``ros2 lifecycle set /hardware_driver ...``.
     """
-    _check(controller, 'realtime', None)
+    if controller is not None:
+        _check(controller, 'realtime', None)
     user = tuple(config_path(path) for path in params_files)
     extra, remaps = extra or {}, remaps or {}
     nodes = [
-        NodeSpec('controller', ('controller.yaml',) + user, {'controller_type': controller}),
+        NodeSpec('controller', ROBOT_CONTROLLER_FILES + user,
+                 {'controller_type': controller} if controller else {}),
         NodeSpec('hardware_driver', ('hardware_driver.yaml', 'motor_armandpl.yaml') + user,
                  {'port': port, 'autostart': bool(autostart)}),
     ]
@@ -248,7 +255,7 @@ def hardware_graph(port='/dev/ttyACM0', controller='dual_ann', fake=False, autos
     if record:
         nodes.insert(0, NodeSpec('recorder', user, {
             'output': os.path.abspath(record),
-            'custom_data': [f'controller={controller}', 'mode=hardware']}))
+            'custom_data': [f'controller={controller or "robot default"}', 'mode=hardware']}))
     return _finish(nodes, extra, remaps)
 
 

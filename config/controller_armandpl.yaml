@@ -1,0 +1,21 @@
+# Controller gains for the Armandpl/furuta robot (config/plant_armandpl.yaml behind its 24 V
+# motor, config/motor_armandpl.yaml, through hardware_driver). hardware.launch.py loads this
+# file after controller.yaml. Derivations: docs/hardware.md, "Gains for the robot";
+# test/test_hardware.py recomputes them and runs them on the emulated robot.
+controller:
+  ros__parameters:
+    controller_type: lqr
+    # A release at the torque gate's edge (15 deg) is held with 0.5 N m; LQR's own u_max
+    # (0.186 N m, below) is not enough for it.
+    max_torque_nm: 0.5
+    lqr:
+      # Bryson's rule with the paper's torque margin over gravity: u_max = 2 N m * e_robot /
+      # e_paper = 0.186 N m (analysis/armandpl.py lqr_r_weight). The stall torque's r (0.05)
+      # holds only under the 0.5 N m limit: without it the arm winds past 2 turns.
+      r_weight: 28.84
+    dual_ann:
+      # The QUBE-Servo 2's derivation (analysis/qube.py derived_gains) on this plant: they
+      # balance it behind an ideal torque source, not behind the robot's motor and 400-count
+      # arm encoder (docs/hardware.md).
+      arm_rate_weight: 0.2313
+      torque_scale: 0.00494
