@@ -65,6 +65,7 @@ controller:
       energy_margin: 0.05       # energy target 5 % of the swing above upright
       arm_kp: 0.0
       arm_kd: 0.0
+      arm_rate_servo: 0.0       # 0: the arm is a torque source (the simulator); a motor: Kc Ke r^2 / R
       catch_deg: 20.0
       catch_energy: 0.1
       release_deg: 45.0

@@ -19,3 +19,13 @@ controller:
       # arm encoder (docs/hardware.md).
       arm_rate_weight: 0.2313
       torque_scale: 0.00494
+    swingup:
+      # analysis/armandpl.py swingup_gains: the energy loop's gain large enough for the
+      # pendulum's friction, the arm acceleration with the paper's centrifugal share, an arm
+      # loop at a quarter of the swing's frequency, the motor's back-EMF damping as the arm
+      # rate servo (docs/hardware.md, "Gains for the robot").
+      k_energy: 20101.6
+      max_arm_acceleration: 86.446
+      arm_kp: 7.3139
+      arm_kd: 5.4088
+      arm_rate_servo: 0.26965

@@ -17,6 +17,8 @@ ARGUMENTS = (
                             '(config/controller_armandpl.yaml: lqr)'),
     ('fake', 'false', 'true: start fake_device at the port'),
     ('autostart', 'true', 'configure and activate the driver at start'),
+    ('swing_up', 'false', 'true: swing up from hanging, then balance (the torque gate opens '
+                          'for a still, hanging pendulum too)'),
     ('params_file', '', 'one more parameter file for every node'),
     ('record', 'false', 'true: record the graph to an MCAP bag (the recorder node)'),
     ('bag', 'furuta_hardware_bag', 'the bag directory'),
@@ -30,6 +32,7 @@ def _graph(arg):
         port=arg['port'], controller=arg['controller_type'] or None,
         fake=flag(arg['fake'], 'fake'),
         autostart=flag(arg['autostart'], 'autostart'), params_files=files(arg['params_file']),
+        swing_up=flag(arg['swing_up'], 'swing_up'),
         record=arg['bag'] if flag(arg['record'], 'record') else None)
 
 

@@ -9,7 +9,7 @@ import threading
 import time
 
 from furuta_ros.analysis import armandpl, qube
-from furuta_ros.core.controllers import load_controller
+from furuta_ros.core.controllers import load_controller, make_swingup
 from furuta_ros.core.motor import MotorParams
 from furuta_ros.core.params import load_parameters, ParameterError
 from furuta_ros.core.plant import DEFAULT_PLANT_FILE, energy, PlantParams
@@ -21,6 +21,7 @@ from furuta_ros.hardware.exchange import ExchangeLoop, ExchangeSettings
 from furuta_ros.hardware.link import DeviceClient, LinkError, open_pty, SerialLink
 from furuta_ros.hardware.safety import DriverLimits, SafetySupervisor, state_from_answer
 from furuta_ros.hardware.scheduling import set_cpu_affinity, set_realtime_priority
+import numpy as np
 import pytest
 
 PLANT = PlantParams.load(DEFAULT_PLANT_FILE)
@@ -549,23 +550,34 @@ def test_device_angles_map_to_the_contract():
 
 def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.02,
               plant=PLANT, motor=None, start_deg=30.0, overrides=None,
-              files=('controller.yaml',)):
+              files=('controller.yaml',), swing_overrides=None):
     """
     Emulated firmware + the driver's conversions and limits + a controller, at 1 kHz.
 
     The state a command is computed from is one period old when it is applied (it came with
     the previous answer); ``extra_delay`` periods more model a slower loop. Every
     ``stall_every`` periods the host stands still for ``stall_s`` while the device runs on with
-    the last duty. Return (supervisor, device, peak applied torque).
+    the last duty. With ``swing_overrides`` (a dict, may be empty) the controller is the
+    swing-up supervisor (``swingup.*`` from ``files``, then these) around ``controller_type``,
+    and the driver's torque gate opens for a still, hanging pendulum. Return (supervisor,
+    device, peak applied torque, controller).
     """
     motor = motor or MotorParams()
-    # The paper's catch from 30 deg: the torque gate's window opened to the start.
-    limits = DriverLimits(catch_window_deg=max(DriverLimits.catch_window_deg, start_deg + 5.0))
+    if swing_overrides is None:
+        # The paper's catch from 30 deg: the torque gate's window opened to the start.
+        limits = DriverLimits(catch_window_deg=max(DriverLimits.catch_window_deg,
+                                                   start_deg + 5.0))
+    else:
+        limits = DriverLimits(torque_gate='catch_or_hanging')
     supervisor = SafetySupervisor(limits)
     device = FirmwareEmulator(plant, motor, (0.0, math.radians(start_deg), 0.0, 0.0), held=True)
     answer = device.handle(protocol.Command(protocol.RESET), 0.0)
     controller = load_controller(controller_type, 1e-3, plant=plant, files=files,
                                  **(overrides or {}))
+    if swing_overrides is not None:
+        values = load_parameters(files, 'controller')
+        values.update({f'swingup.{name}': v for name, v in swing_overrides.items()})
+        controller = make_swingup(controller, values, plant)
     pending = [0.0] * extra_delay
     peak = applied = 0.0
     t = 0.0
@@ -578,7 +590,7 @@ def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.
         duty, applied = motor.duty_for(wanted, state[2])
         answer = device.handle(protocol.Command(protocol.STEP, *protocol.duty_of(duty)), t)
         peak = max(peak, abs(applied))
-    return supervisor, device, peak
+    return supervisor, device, peak, controller
 
 
 def upright(device, tolerance_deg=1.0):
@@ -588,7 +600,7 @@ def upright(device, tolerance_deg=1.0):
 
 @pytest.mark.parametrize('controller_type', ['dual_ann', 'lqr'])
 def test_the_chain_balances_through_quantised_filtered_encoders_and_the_motor(controller_type):
-    supervisor, device, peak = run_chain(controller_type, 6.0)
+    supervisor, device, peak, _ = run_chain(controller_type, 6.0)
     assert not supervisor.tripped
     assert upright(device)  # upright after 6 s
     assert peak == pytest.approx(DriverLimits().max_torque_nm)  # the catch from 30 deg saturates
@@ -608,14 +620,14 @@ def test_the_loop_delay_and_stalls_each_controller_tolerates():
     /diagnostics).
     """
     for extra_delay in (1, 2):
-        supervisor, device, _ = run_chain('dual_ann', 15.0, extra_delay, stall_every=500,
-                                          stall_s=0.02)
+        supervisor, device, _, _ = run_chain('dual_ann', 15.0, extra_delay, stall_every=500,
+                                             stall_s=0.02)
         assert not supervisor.tripped and upright(device)
-    supervisor, device, _ = run_chain('dual_ann', 15.0, 3, stall_every=500, stall_s=0.02)
+    supervisor, device, _, _ = run_chain('dual_ann', 15.0, 3, stall_every=500, stall_s=0.02)
     assert not supervisor.tripped and upright(device, 5.0) and not upright(device, 1.0)
-    supervisor, _, _ = run_chain('dual_ann', 15.0, 4, stall_every=500, stall_s=0.02)
+    supervisor, _, _, _ = run_chain('dual_ann', 15.0, 4, stall_every=500, stall_s=0.02)
     assert 'revolution_limit' in supervisor.faults
-    supervisor, device, _ = run_chain('lqr', 15.0, 4, stall_every=500, stall_s=0.05)
+    supervisor, device, _, _ = run_chain('lqr', 15.0, 4, stall_every=500, stall_s=0.05)
     assert not supervisor.tripped and upright(device, 10.0)
 
 
@@ -647,14 +659,14 @@ def test_the_robot_s_lqr_balances_the_emulated_robot_behind_its_winding(start_de
     robot = PlantParams.load('plant_armandpl.yaml')
     motor = MotorParams.load('motor_armandpl.yaml')
     for limit in (None, math.inf):
-        supervisor, device, _ = run_chain(
+        supervisor, device, _, _ = run_chain(
             'lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg, files=ROBOT_FILES,
             overrides={} if limit is None else {'max_torque_nm': limit})
         assert not supervisor.tripped and upright(device, 1.0) and abs(device.state[0]) < 1.0
-    supervisor, _, _ = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg,
-                                 files=ROBOT_FILES,
-                                 overrides={'r_weight': 1.0 / motor.stall_torque_nm ** 2,
-                                            'max_torque_nm': math.inf})
+    supervisor, _, _, _ = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg,
+                                    files=ROBOT_FILES,
+                                    overrides={'r_weight': 1.0 / motor.stall_torque_nm ** 2,
+                                               'max_torque_nm': math.inf})
     assert 'revolution_limit' in supervisor.faults
 
 
@@ -672,7 +684,59 @@ def test_the_dual_ann_s_derived_gains_hold_the_robot_behind_an_ideal_torque_sour
                         plant_files=('plant_armandpl.yaml',))
     controller = load_controller('dual_ann', 1e-3, plant=robot, files=ROBOT_FILES)
     assert not simulate(robot, controller, scenario).fell
-    supervisor, device, _ = run_chain('dual_ann', 6.0, plant=robot,
-                                      motor=MotorParams.load('motor_armandpl.yaml'),
-                                      start_deg=10.0, files=ROBOT_FILES)
+    supervisor, device, _, _ = run_chain('dual_ann', 6.0, plant=robot,
+                                         motor=MotorParams.load('motor_armandpl.yaml'),
+                                         start_deg=10.0, files=ROBOT_FILES)
     assert not upright(device, 45.0)
+
+
+def test_the_robot_s_swingup_gains_are_the_derived_ones():
+    """The swingup section of controller_armandpl.yaml is analysis.armandpl.swingup_gains."""
+    derived = armandpl.swingup_gains(PLANT, PlantParams.load('plant_armandpl.yaml'),
+                                     MotorParams.load('motor_armandpl.yaml'))
+    values = load_parameters(ROBOT_FILES, 'controller')
+    for name, value in derived.items():
+        assert values[f'swingup.{name}'] == pytest.approx(value, rel=1e-4), name
+    # The paper's dimensionless energy gain c k alone would leave the robot's pendulum short
+    # of upright: the friction bound is the larger.
+    assert derived['k_energy'] > 4.0 * 50.0 * PLANT.k[2] / PlantParams.load(
+        'plant_armandpl.yaml').k[2]
+
+
+def test_the_derived_swingup_brings_the_robot_s_model_up_behind_a_torque_source():
+    """Offline, no motor: the derived gains (no rate servo) swing up and catch within 3 s."""
+    robot = PlantParams.load('plant_armandpl.yaml')
+    values = load_parameters(ROBOT_FILES, 'controller')
+    values['swingup.arm_rate_servo'] = 0.0
+    controller = make_swingup(load_controller('lqr', 1e-3, plant=robot, files=ROBOT_FILES),
+                              values, robot)
+    scenario = Scenario(name='robot swing-up', duration_s=6.0,
+                        initial_state=(0.0, math.pi, 0.0, 0.0), fall_limit_rad=math.inf,
+                        plant_files=('plant_armandpl.yaml',))
+    result = simulate(robot, controller, scenario)
+    caught = result.t[np.argmax(result.signals['balancing'] > 0.5)]
+    assert result.signals['catches'][-1] == 1 and 0.0 < caught < 3.0
+    assert abs(math.remainder(result.state[-1, 1], 2.0 * math.pi)) < math.radians(1.0)
+    assert np.abs(result.state[:, 0]).max() < 2.0 * math.pi  # inside the arm's soft limit
+
+
+def test_the_robot_swings_up_from_hanging_through_its_motor_only_with_the_rate_servo():
+    """
+    The whole chain under 24 V and the file's 0.5 N m: swing-up, catch, LQR, in 10 s.
+
+    Without the rate servo the torque the law asks for (14 mN m from rest) is spent by the
+    back-EMF within the period, and the driver's compensation works from an arm rate that
+    moves in 3 rad/s steps: the arm barely turns and the pendulum stays down.
+    """
+    robot = PlantParams.load('plant_armandpl.yaml')
+    motor = MotorParams.load('motor_armandpl.yaml')
+    supervisor, device, peak, controller = run_chain(
+        'lqr', 10.0, plant=robot, motor=motor, start_deg=180.0, files=ROBOT_FILES,
+        swing_overrides={})
+    assert not supervisor.tripped and controller.catches == 1 and controller.balancing
+    assert upright(device, 1.0) and abs(device.state[0]) < 2.0 * math.pi
+    assert peak <= 0.5 + 1e-9
+    supervisor, device, _, controller = run_chain(
+        'lqr', 10.0, plant=robot, motor=motor, start_deg=180.0, files=ROBOT_FILES,
+        swing_overrides={'arm_rate_servo': 0.0})
+    assert controller.catches == 0 and not upright(device, 90.0)

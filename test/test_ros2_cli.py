@@ -425,3 +425,44 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
     _reset_succeeds(env, '/controller/reset', '/hardware_driver/reset')
     log = _ctrl_c_ends_cleanly(launch)
     assert '[hardware_driver]: done:' in log
+
+
+def test_hardware_launch_swings_the_fake_robot_up_from_hanging(domain_env, commands, tmp_path):
+    """
+    hardware.launch.py fake:=true swing_up:=true: the robot emulated as it starts, hanging.
+
+    The driver configures and activates itself with the pendulum hanging still, which opens
+    its torque gate (catch_or_hanging); the robot's swing-up gains (rate servo behind the
+    24 V motor) bring the pendulum up and LQR holds it, the arm inside its soft limit.
+    """
+    env, domain = domain_env
+    port = tmp_path / 'ttyFURUTA'
+    core = os.cpu_count() - 1
+    setup = tmp_path / 'setup.yaml'
+    setup.write_text(f'fake_device:\n  ros__parameters:\n    cpu_affinity: {core}\n'
+                     f'hardware_driver:\n  ros__parameters:\n    cpu_affinity: {core}\n')
+    peer = Peer(domain)
+    try:
+        truth = peer.collect(JointState, '/fake_device/true_state', OBSERVE)
+        launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
+                          f'port:={port}', 'swing_up:=true', f'params_file:={setup}',
+                          env=env, name='launch')
+        deadline = time.monotonic() + 60.0
+        while not truth and time.monotonic() < deadline:
+            peer.spin_for(0.2)
+        peer.spin_for(12.0)
+    finally:
+        peer.close()
+    errors = [math.degrees(abs(math.remainder(m.position[1], 2 * math.pi))) for m in truth]
+    assert len(errors) > 1000 and errors[0] > 170.0, errors[:5]  # hanging at the start
+    caught = next((k for k, error in enumerate(errors) if error < 1.0), None)
+    assert caught is not None, (errors[::50], launch.output()[-3000:])
+    held = sorted(errors[-300:])  # the last 3 s (100 Hz)
+    arm = max(abs(m.position[0]) for m in truth)
+    print(f'upright {caught / 100:.2f} s after the first state; last 3 s: median '
+          f'{held[len(held) // 2]:.2f} deg, max {held[-1]:.1f} deg; arm at most {arm:.2f} rad')
+    assert held[-1] < 15.0 and held[len(held) // 2] < 1.0, errors[::25]
+    assert arm < 2.0 * math.pi
+    log = _ctrl_c_ends_cleanly(launch)
+    done = next(line for line in log.splitlines() if '[hardware_driver]: done:' in line)
+    assert done.endswith('faults='), done

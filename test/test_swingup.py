@@ -8,6 +8,7 @@ from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.controllers.swingup import (EnergySwingUp, pendulum_energy, SwingUpCatch,
                                                  torque_for_arm_acceleration)
 from furuta_ros.core.metrics import swingup_metrics
+from furuta_ros.core.motor import MotorParams
 from furuta_ros.core.plant import accelerations_sc, PlantParams, rk4_step
 from furuta_ros.core.simulate import Pulse, Scenario, simulate
 import numpy as np
@@ -150,3 +151,43 @@ def test_the_experiment_runs_from_the_command_line(tmp_path):
     assert out.returncode == 0, out.stderr
     assert f'wrote {tmp_path}/report.md, results.json' in out.stdout
     assert (tmp_path / 'results.json').exists() and (tmp_path / 'report.md').exists()
+
+
+def test_the_rate_servo_leaves_the_measured_arm_rate_out_of_the_driver_s_voltage():
+    """
+    tau_ff + B (w - dq0) through the driver's conversion, B the motor's back-EMF damping.
+
+    Two arm rates measured for the same reference w give the same duty, whatever the
+    quantisation or the age of the measurement; and w stays within what the limit can make
+    the arm follow (anti-windup).
+    """
+    motor = MotorParams.load('motor_armandpl.yaml')
+    servo = (motor.torque_constant_nm_per_a * motor.back_emf_constant_vs_per_rad
+             * motor.gear_ratio ** 2 / motor.resistance_ohm)
+    duties = []
+    for measured in (0.3, 2.7):
+        swing = EnergySwingUp(DT, PLANT, arm_rate_servo=servo)
+        swing.reset()
+        swing.rate_reference = 1.0
+        torque = swing.step(0.0, 0.0, math.pi, measured, 0.0)
+        assert swing.rate_reference == pytest.approx(1.0 + swing.signals[1] * DT)
+        duties.append(motor.duty_for(torque, measured)[0])
+    assert duties[0] == pytest.approx(duties[1], rel=1e-9)
+    swing = EnergySwingUp(DT, PLANT, arm_rate_servo=servo, max_torque_nm=0.5)
+    for _ in range(200):
+        swing.step(0.0, 0.0, math.pi, 0.0, 0.0)  # the arm does not follow: held
+        assert abs(swing.rate_reference) <= 0.5 / servo + 1e-12
+    with pytest.raises(ValueError):
+        EnergySwingUp(DT, PLANT, arm_rate_servo=-1.0)
+
+
+def test_the_inverse_dynamics_overcome_the_arm_s_stiction_from_rest():
+    """With friction in the model, the torque asked of an arm at rest includes its stiction."""
+    robot = PlantParams.load('plant_armandpl.yaml')
+    static = robot.friction.coulomb_static_nm[0]
+    frictionless = torque_for_arm_acceleration(robot.without_friction(), math.pi, 0.0, 0.0,
+                                               50.0)
+    for ddq0 in (50.0, -50.0):
+        with_friction = torque_for_arm_acceleration(robot, math.pi, 0.0, 0.0, ddq0)
+        assert abs(with_friction) == pytest.approx(abs(frictionless) + static, rel=0.05)
+        assert math.copysign(1.0, with_friction) == math.copysign(1.0, ddq0)

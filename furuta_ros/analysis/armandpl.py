@@ -153,3 +153,45 @@ def lqr_r_weight(paper, robot, paper_torque_nm=2.0):
     """
     u_max = paper_torque_nm * robot.k[4] / paper.k[4]
     return 1.0 / u_max ** 2
+
+
+def swingup_gains(paper, robot, motor, paper_k_energy=50.0, paper_max_arm_acceleration=50.0,
+                  energy_margin=0.05):
+    """
+    Return the energy swing-up's gains for the robot (the ``swingup.*`` names), derived.
+
+    With ``(a, b, c, d, e) = plant.k``, the pendulum's swing frequency ``w = sqrt(e / d)`` and
+    the law of core.controllers.swingup:
+
+    - ``k_energy``: the law's energy loop, ``dE/dt = -c k (E - E0) |dq1 cos q1|``, has the
+      dimensionless gain ``c k`` (0.77 on the paper's plant), and friction on the pendulum,
+      ``-b1 dq1^2``, leaves E short of E0 by ``b1 2 w / (c k)`` (the ratio of the integrals of
+      ``dq1^2`` and ``|dq1 cos q1|`` over the orbit through upright is 2 w). The gain is the
+      larger of the paper's ``c k`` and the one that keeps that shortfall to half the energy
+      margin: ``k = 2 b1 w / (c margin e)``, 20100 on the robot (the paper's plant has no
+      friction; its ``c k`` alone gives 4614, with which the robot's pendulum stops short);
+    - ``max_arm_acceleration``: the law neglects the centrifugal ``b sin q1 cos q1 dq0^2``;
+      the arm reaches about ``a_max pi / (2 w)`` in a half swing, so that term is
+      ``(b / e) (a_max / w)^2`` of gravity's, 0.54 on the paper's plant; the same share on the
+      robot gives 86.4 rad/s^2 (the paper's n = a_max L0 / g of 2.8 would ask 430 rad/s^2, an
+      arm at 60 rad/s and a share of 13.4);
+    - ``arm_kp``, ``arm_kd``: an arm loop critically damped at a quarter of the swing's
+      frequency, ``(w / 4)^2`` and ``w / 2``, slow beside the swing it must not undo; the
+      paper's plant (no friction, a heavy arm) needs none;
+    - ``arm_rate_servo``: the motor's back-EMF damping ``Kc Ke r^2 / R`` (the module docstring
+      of core.controllers.swingup).
+    """
+    _, b_p, c_p, d_p, e_p = paper.k
+    _, b_r, c_r, d_r, e_r = robot.k
+    w_p, w_r = math.sqrt(e_p / d_p), math.sqrt(e_r / d_r)
+    b1 = robot.friction.viscous_nms_per_rad[1] if robot.friction is not None else 0.0
+    k_energy = max(paper_k_energy * c_p / c_r, 2.0 * b1 * w_r / (c_r * energy_margin * e_r))
+    centrifugal_share = (b_p / e_p) * (paper_max_arm_acceleration / w_p) ** 2
+    max_arm_acceleration = w_r * math.sqrt(centrifugal_share * e_r / b_r)
+    arm_rate = w_r / 4.0
+    r = motor.gear_ratio
+    servo = (motor.torque_constant_nm_per_a * motor.back_emf_constant_vs_per_rad * r * r
+             / motor.resistance_ohm)
+    return {'k_energy': k_energy, 'max_arm_acceleration': max_arm_acceleration,
+            'energy_margin': energy_margin, 'arm_kp': arm_rate ** 2, 'arm_kd': 2.0 * arm_rate,
+            'arm_rate_servo': servo}

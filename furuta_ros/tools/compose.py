@@ -231,7 +231,7 @@ ROBOT_CONTROLLER_FILES = ('plant_armandpl.yaml', 'controller.yaml', 'controller_
 
 
 def hardware_graph(port='/dev/ttyACM0', controller=None, fake=False, autostart=True,
-                   params_files=(), record=None, extra=None, remaps=None):
+                   params_files=(), record=None, extra=None, remaps=None, swing_up=False):
     """
     Return the NodeSpecs of a run on the robot (or on ``fake_device``), the driver last.
 
@@ -239,16 +239,23 @@ def hardware_graph(port='/dev/ttyACM0', controller=None, fake=False, autostart=T
     :param fake: start ``fake_device`` at ``port`` too.
     :param autostart: the driver configures and activates itself; False leaves it to
         ``ros2 lifecycle set /hardware_driver ...``.
+    :param swing_up: the controller swings the pendulum up from hanging (``mode: swingup``)
+        and the driver's torque gate opens for a still, hanging pendulum too
+        (``torque_gate: catch_or_hanging``); False: torque only inside the catch window.
     """
     if controller is not None:
         _check(controller, 'realtime', None)
     user = tuple(config_path(path) for path in params_files)
     extra, remaps = extra or {}, remaps or {}
+    controller_params = {'controller_type': controller} if controller else {}
+    driver_params = {'port': port, 'autostart': bool(autostart)}
+    if swing_up:
+        controller_params['mode'] = 'swingup'
+        driver_params['torque_gate'] = 'catch_or_hanging'
     nodes = [
-        NodeSpec('controller', ROBOT_CONTROLLER_FILES + user,
-                 {'controller_type': controller} if controller else {}),
+        NodeSpec('controller', ROBOT_CONTROLLER_FILES + user, controller_params),
         NodeSpec('hardware_driver', ('hardware_driver.yaml', 'motor_armandpl.yaml') + user,
-                 {'port': port, 'autostart': bool(autostart)}),
+                 driver_params),
     ]
     if fake:
         nodes.insert(0, NodeSpec('fake_device', ('fake_device.yaml',) + user, {'port': port}))

@@ -138,6 +138,8 @@ SWINGUP_SPECS = (
        runtime=False, open_high=True),
     _f('arm_kp', 0.0, 'arm centring while swinging, rad/s^2 per rad'),
     _f('arm_kd', 0.0, 'arm damping while swinging, rad/s^2 per rad/s'),
+    _f('arm_rate_servo', 0.0, 'behind a voltage-driven motor: its back-EMF damping Kc Ke r^2 / R, '
+       'N m s/rad (0: a torque source)'),
     _positive('catch_deg', 20.0, 'catch region: |q1| below this (deg) ...', high=180.0,
               runtime=False),
     _positive('catch_energy', 0.1, '... with |E| below this fraction of the swing', runtime=False),
@@ -240,7 +242,9 @@ def make_swingup(balance, params, plant):
         raise ParameterError(f'unknown swingup parameters: {unknown}')
     v = {spec.name: _value(spec, values) for spec in SWINGUP_SPECS}
     swing = EnergySwingUp(balance.dt_s, plant, v['k_energy'], v['max_arm_acceleration'],
-                          v['energy_margin'], v['arm_kp'], v['arm_kd'])
+                          v['energy_margin'], v['arm_kp'], v['arm_kd'],
+                          max_torque_nm=balance.max_torque_nm,
+                          arm_rate_servo=v['arm_rate_servo'])
     try:
         return SwingUpCatch(swing, balance, math.radians(v['catch_deg']),
                             math.radians(v['release_deg']), v['catch_energy'],

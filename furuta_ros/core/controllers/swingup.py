@@ -27,6 +27,16 @@ Energy control (Astrom and Furuta, "Swinging up a pendulum by energy control", A
 An optional arm term ``- arm_kp q0 - arm_kd dq0`` in ``ddq0*`` keeps the arm from wandering
 (0 by default: Astrom and Furuta's law as published).
 
+Behind a voltage-driven motor (the hardware driver turns a torque into a duty with the
+back-EMF of the arm rate it measured, ``V = Ke r dq0_m + tau R / (Kc r)``) the arm is a rate
+source, not a torque source: its back-EMF damps it in ``a R / (Kc Ke r^2)``, less than a
+control period on upstream's robot (0.7 ms), so a torque asked for over one period is spent
+before the period ends. ``arm_rate_servo`` (B, N m s/rad; 0 by default: a torque source)
+then integrates ``ddq0*`` into an arm rate reference w and asks for
+``tau_ff + B (w - dq0)``: with B the motor's own ``Kc Ke r^2 / R`` the driver's voltage is
+``Ke r w + tau_ff R / (Kc r)``, in which the measured rate cancels (its 400-count
+quantisation and its age no longer enter) and the motor's back-EMF makes the arm follow w.
+
 ``SwingUpCatch`` runs the swing-up until the pendulum enters the catch region (|q1| below
 ``catch_rad`` with an energy within ``catch_energy`` of the swing's 2 e of upright's: slow
 enough to hold; a pendulum that only passes through after a fall is not caught), then the
@@ -42,7 +52,7 @@ import math
 
 from .base import Controller
 from ..contract import wrap_angle
-from ..plant import accelerations_sc
+from ..plant import accelerations_sc, friction_torques
 
 
 def pendulum_energy(plant, q1, dq1):
@@ -52,12 +62,26 @@ def pendulum_energy(plant, q1, dq1):
 
 
 def torque_for_arm_acceleration(plant, q1, dq0, dq1, ddq0):
-    """Return the arm torque that gives the arm acceleration ``ddq0`` (eq. (1), no friction)."""
+    """
+    Return the arm torque that gives the arm acceleration ``ddq0`` (eq. (1) and the friction).
+
+    The plant's friction (None: the paper's frictionless plant) is the model's at the measured
+    rates, the arm's taken at least at its stiction velocity in the direction of ``ddq0``: an
+    arm at rest needs its static friction overcome before it accelerates at all (on upstream's
+    robot 8 mN m, the torque of 120 rad/s^2 at hanging).
+    """
     k = plant.k
     s, co = math.sin(q1), math.cos(q1)
-    # ddq is affine in tau0: evaluate at 0 and 1 N m and solve (no friction, no tau1).
-    at_zero = accelerations_sc(k, s, co, dq0, dq1, 0.0, 0.0)[0]
-    per_nm = accelerations_sc(k, s, co, dq0, dq1, 1.0, 0.0)[0] - at_zero
+    friction = plant.friction
+    f0 = f1 = 0.0
+    if friction is not None:
+        v_s = friction.stiction_velocity_radps[0]
+        onset = dq0 if abs(dq0) > v_s else math.copysign(v_s, ddq0)
+        f0, _ = friction_torques(friction, onset, 0.0)
+        _, f1 = friction_torques(friction, 0.0, dq1)
+    # ddq is affine in tau0: evaluate at 0 and 1 N m and solve (the pendulum's friction in).
+    at_zero = accelerations_sc(k, s, co, dq0, dq1, f0, f1)[0]
+    per_nm = accelerations_sc(k, s, co, dq0, dq1, 1.0 + f0, f1)[0] - at_zero
     return (ddq0 - at_zero) / per_nm
 
 
@@ -67,22 +91,24 @@ class EnergySwingUp(Controller):
     name = 'swingup'
     signal_names = ('energy', 'arm_acceleration', 'u')
     tunable = {'k_energy': 'k_energy', 'max_arm_acceleration': 'max_arm_acceleration',
-               'arm_kp': 'arm_kp', 'arm_kd': 'arm_kd'}
+               'arm_kp': 'arm_kp', 'arm_kd': 'arm_kd', 'arm_rate_servo': 'arm_rate_servo'}
 
     def __init__(self, dt_s, plant, k_energy=50.0, max_arm_acceleration=50.0,
-                 energy_margin=0.05, arm_kp=0.0, arm_kd=0.0, max_torque_nm=math.inf):
+                 energy_margin=0.05, arm_kp=0.0, arm_kd=0.0, max_torque_nm=math.inf,
+                 arm_rate_servo=0.0):
         if not (k_energy > 0.0 and max_arm_acceleration > 0.0 and arm_kp >= 0.0
-                and arm_kd >= 0.0 and 0.0 <= energy_margin < 1.0):
-            raise ValueError('k_energy and max_arm_acceleration must be > 0, arm gains >= 0, '
-                             '0 <= energy_margin < 1')
+                and arm_kd >= 0.0 and arm_rate_servo >= 0.0 and 0.0 <= energy_margin < 1.0):
+            raise ValueError('k_energy and max_arm_acceleration must be > 0, arm gains and '
+                             'arm_rate_servo >= 0, 0 <= energy_margin < 1')
         self.plant = plant
         self.target_energy = energy_margin * 2.0 * plant.k[4]
         self.k_energy, self.max_arm_acceleration = float(k_energy), float(max_arm_acceleration)
         self.arm_kp, self.arm_kd = float(arm_kp), float(arm_kd)
+        self.arm_rate_servo = float(arm_rate_servo)
         super().__init__(dt_s, max_torque_nm)
 
     def _reset(self):
-        pass
+        self.rate_reference = None  # taken from the measured arm rate at the first step
 
     def _compute(self, dt_s, q0, q1, dq0, dq1):
         energy = pendulum_energy(self.plant, q1, dq1)
@@ -91,8 +117,20 @@ class EnergySwingUp(Controller):
         limit = self.max_arm_acceleration
         wanted = max(-limit, min(limit, pump)) - self.arm_kp * q0 - self.arm_kd * dq0
         torque = torque_for_arm_acceleration(self.plant, q1, dq0, dq1, wanted)
+        if self.arm_rate_servo > 0.0:
+            torque += self._rate_servo_torque(dt_s, dq0, wanted, torque)
         self.signals = [energy, wanted, torque]
         return torque
+
+    def _rate_servo_torque(self, dt_s, dq0, wanted, feedforward):
+        """Return B (w - dq0), w the integral of the wanted acceleration (module docstring)."""
+        if self.rate_reference is None:
+            self.rate_reference = dq0
+        self.rate_reference += wanted * dt_s
+        # Anti-windup: w stays within what the torque limit can make the arm follow.
+        span = max(self.max_torque_nm - abs(feedforward), 0.0) / self.arm_rate_servo
+        self.rate_reference = max(dq0 - span, min(dq0 + span, self.rate_reference))
+        return self.arm_rate_servo * (self.rate_reference - dq0)
 
 
 class SwingUpCatch(Controller):
