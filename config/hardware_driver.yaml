@@ -9,6 +9,9 @@ hardware_driver:
     command_grace_s: 0.0005     # at a deadline, wait up to this long for the answer to the last state
     link_timeout_s: 0.5         # no valid answer this long -> 'link' fault (device watchdog)
     reset_on_configure: true    # RESET the device (encoders to zero: pendulum hanging!)
+    self_test: false            # at configure: pulse the motor, refuse wrong signs (hardware/selftest.py)
+    self_test_duty: 0.1         # the pulse: 0.1 of 24 V for 50 ms turns upstream's arm 0.08 rad
+    self_test_pulse_s: 0.05
     autostart: false            # configure and activate at start, without a lifecycle manager
     reconnect_backoff_s: [0.1, 2.0]   # first and longest wait between reopen attempts
     stats_period_s: 1.0

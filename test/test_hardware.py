@@ -1,5 +1,6 @@
 """The hardware side without a graph: protocol bytes, link resync, emulator, motor, safety."""
 
+import contextlib
 import itertools
 import math
 import multiprocessing
@@ -21,6 +22,7 @@ from furuta_ros.hardware.exchange import ExchangeLoop, ExchangeSettings
 from furuta_ros.hardware.link import DeviceClient, LinkError, open_pty, SerialLink
 from furuta_ros.hardware.safety import DriverLimits, SafetySupervisor, state_from_answer
 from furuta_ros.hardware.scheduling import set_cpu_affinity, set_realtime_priority
+from furuta_ros.hardware.selftest import run_self_test, SelfTestError, SelfTestSettings
 import numpy as np
 import pytest
 
@@ -89,6 +91,8 @@ def _responder(master, faults, stop):
     parser = protocol.PacketParser()
     now = 0.0
     while not stop.is_set():
+        if not select.select([master], [], [], 0.01)[0]:
+            continue
         try:
             data = os.read(master, 256)
         except OSError:
@@ -105,31 +109,42 @@ def _responder(master, faults, stop):
                 os.write(master, answer)
 
 
-def start_responder(port, faults):
-    """Open a pseudo-terminal at ``port`` with a responder on it; return (master, slave, stop)."""
+@contextlib.contextmanager
+def pty_device(port, target, first, *rest):
+    """
+    Open a pseudo-terminal at ``port`` answered by ``target(master, first, stop, *rest)``.
+
+    On leaving, the responder thread is stopped and joined before the descriptors close: a
+    thread still reading a closed descriptor number would read the next test's pseudo-
+    terminal when the number is reused, and answer its packets from another device.
+    """
     master, slave, _ = open_pty(port)
     stop = threading.Event()
-    threading.Thread(target=_responder, args=(master, iter(faults), stop), daemon=True).start()
-    return master, slave, stop
+    thread = threading.Thread(target=target, args=(master, first, stop) + rest, daemon=True)
+    thread.start()
+    try:
+        yield master
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)
+        os.close(master)
+        os.close(slave)
 
 
 def test_the_host_resynchronises_after_garbage_and_truncated_answers(tmp_path):
     """A responder on a real pseudo-terminal misbehaves, then behaves; the host keeps up."""
     port = str(tmp_path / 'tty')
-    master, slave, stop = start_responder(port, ['garbage', 'truncate', 'drop'])
-    link = SerialLink(port)
-    # 0.5 s, not the driver's 5 ms: this VM stops the responder thread for up to ~0.1 s, and
-    # the counts below must be the faults', not the VM's.
-    client = DeviceClient(link, timeout_s=0.5)
-    try:
-        sent = protocol.Command(protocol.STEP, duty=1000)
-        packet = protocol.pack_step(False, 1000)
-        results = [client.exchange(packet, sent) for _ in range(5)]
-    finally:
-        stop.set()
-        link.close()
-        os.close(master)
-        os.close(slave)
+    with pty_device(port, _responder, iter(['garbage', 'truncate', 'drop'])):
+        link = SerialLink(port)
+        # 0.5 s, not the driver's 5 ms: this VM stops the responder thread for up to ~0.1 s,
+        # and the counts below must be the faults', not the VM's.
+        client = DeviceClient(link, timeout_s=0.5)
+        try:
+            sent = protocol.Command(protocol.STEP, duty=1000)
+            packet = protocol.pack_step(False, 1000)
+            results = [client.exchange(packet, sent) for _ in range(5)]
+        finally:
+            link.close()
     assert results[0] is None and client.bad_answers == 1  # 5 garbage bytes: out of step
     assert results[1] is None and client.short_answers == 1
     assert results[2] is None and client.timeouts == 1
@@ -140,17 +155,14 @@ def test_the_host_resynchronises_after_garbage_and_truncated_answers(tmp_path):
 def test_configure_resends_reset_until_the_device_answers(tmp_path, dropped, configured):
     """Lost RESET answers cost resends within link_timeout_s; a silent device fails configure."""
     port = str(tmp_path / 'tty')
-    master, slave, stop = start_responder(port, itertools.repeat('drop', dropped))
     loop = ExchangeLoop(ExchangeSettings(port=port, answer_timeout_s=0.05, link_timeout_s=1.0),
                         send=lambda message: None)
-    try:
-        success, text = loop._request_configure(True)
-        timeouts = loop.client.timeouts if loop.client is not None else None
-    finally:
-        stop.set()
-        loop._close_port()
-        os.close(master)
-        os.close(slave)
+    with pty_device(port, _responder, itertools.repeat('drop', dropped)):
+        try:
+            success, text = loop._request_configure(True)
+            timeouts = loop.client.timeouts if loop.client is not None else None
+        finally:
+            loop._close_port()
     assert success is configured, text
     if configured:
         assert timeouts >= dropped and 'device reset' in text
@@ -190,26 +202,20 @@ def _wall_clock_responder(master, device, stop, faults=None):
 def _exchanges_with_a_faulty_device(tmp_path, faults, count):
     """Return the client and its results of ``count`` zero-duty exchanges, one sound first."""
     port = str(tmp_path / 'tty')
-    master, slave, _ = open_pty(port)
     device = FirmwareEmulator(PLANT, initial_state=(0.0, math.pi, 0.0, 0.0))
-    stop = threading.Event()
-    threading.Thread(target=_wall_clock_responder, args=(master, device, stop, faults),
-                     daemon=True).start()
-    link = SerialLink(port)
-    client = DeviceClient(link, timeout_s=0.5)
     sent, packet = protocol.Command(protocol.STEP), protocol.pack_step(False, 0)
-    try:
-        time.sleep(0.2)  # the device has been up for 200 ms
-        results = [client.exchange(packet, sent)]
-        faults.update(faults.pop('after_first', {}))
-        for _ in range(count):
-            results.append(client.exchange(packet, sent))
-            time.sleep(0.001)
-    finally:
-        stop.set()
-        link.close()
-        os.close(master)
-        os.close(slave)
+    with pty_device(port, _wall_clock_responder, device, faults):
+        link = SerialLink(port)
+        client = DeviceClient(link, timeout_s=0.5)
+        try:
+            time.sleep(0.2)  # the device has been up for 200 ms
+            results = [client.exchange(packet, sent)]
+            faults.update(faults.pop('after_first', {}))
+            for _ in range(count):
+                results.append(client.exchange(packet, sent))
+                time.sleep(0.001)
+        finally:
+            link.close()
     return client, results
 
 
@@ -246,22 +252,16 @@ def test_a_rebooted_device_s_new_clock_is_taken_after_20_ms(tmp_path):
 def test_configure_lets_the_firmwares_velocity_estimate_settle_after_reset(tmp_path):
     """A reconfigure with the arm 1 rad off zero: the RESET spike (-190 rad/s) is waited out."""
     port = str(tmp_path / 'tty')
-    master, slave, _ = open_pty(port)
     device = FirmwareEmulator(PLANT, initial_state=(1.0, math.pi, 0.0, 0.0), held=True)
-    stop = threading.Event()
-    threading.Thread(target=_wall_clock_responder, args=(master, device, stop),
-                     daemon=True).start()
     loop = ExchangeLoop(ExchangeSettings(port=port, answer_timeout_s=0.05, link_timeout_s=1.0),
                         send=lambda message: None)
-    try:
-        assert loop._request_configure(True)[0]
-        answer = loop.client.exchange(protocol.pack_step(False, 0),
-                                      protocol.Command(protocol.STEP))
-    finally:
-        stop.set()
-        loop._close_port()
-        os.close(master)
-        os.close(slave)
+    with pty_device(port, _wall_clock_responder, device):
+        try:
+            assert loop._request_configure(True)[0]
+            answer = loop.client.exchange(protocol.pack_step(False, 0),
+                                          protocol.Command(protocol.STEP))
+        finally:
+            loop._close_port()
     state = state_from_answer(answer, DriverLimits())
     assert state[0] == 0.0 and abs(state[2]) < 0.1  # counted from zero, and at rest
 
@@ -740,3 +740,77 @@ def test_the_robot_swings_up_from_hanging_through_its_motor_only_with_the_rate_s
         'lqr', 10.0, plant=robot, motor=motor, start_deg=180.0, files=ROBOT_FILES,
         swing_overrides={'arm_rate_servo': 0.0})
     assert controller.catches == 0 and not upright(device, 90.0)
+
+
+# -- the configure self-test (hardware/selftest.py) --
+
+class EmulatedLink:
+    """The emulated robot behind ``run_self_test``'s exchange, on a clock of its own."""
+
+    def __init__(self, encoder_signs=(1.0, -1.0), initial=(0.0, math.pi, 0.0, 0.0),
+                 answer_every=1, held=False):
+        self.device = FirmwareEmulator(PlantParams.load('plant_armandpl.yaml'),
+                                       MotorParams.load('motor_armandpl.yaml'), initial,
+                                       encoder_signs=encoder_signs, held=held)
+        self.now = 0.0
+        self.count = 0
+        self.answer_every = answer_every
+        self.device.handle(protocol.Command(protocol.RESET), 0.0)
+
+    def clock(self):
+        return self.now
+
+    def exchange(self, negative, duty):
+        self.now += 1e-3
+        self.count += 1
+        answer = self.device.handle(protocol.Command(protocol.STEP, negative, duty), self.now)
+        return answer if self.count % self.answer_every == 0 else None
+
+
+def self_test(link):
+    return run_self_test(link.exchange, DriverLimits(), SelfTestSettings(), 1e-3, link.clock)
+
+
+def test_the_self_test_passes_the_robot_as_upstream_wires_it():
+    link = EmulatedLink()
+    summary = self_test(link)
+    assert summary.startswith('self-test passed: 1000 answers/s'), summary
+    assert link.device.duty == 0.0  # zero duty again at the end
+    assert 0.04 < link.device.state[0] < 0.15  # the arm turned 0.08 rad, no more
+
+
+@pytest.mark.parametrize('signs, reason', [((1.0, 1.0), 'pendulum_sign is reversed'),
+                                           ((-1.0, -1.0), 'arm_sign is reversed')])
+def test_the_self_test_refuses_a_reversed_direction(signs, reason):
+    link = EmulatedLink(encoder_signs=signs)
+    with pytest.raises(SelfTestError, match=reason):
+        self_test(link)
+    assert link.device.duty == 0.0
+
+
+def test_the_self_test_refuses_a_pendulum_off_hanging_a_slow_link_and_a_dead_motor():
+    with pytest.raises(SelfTestError, match='29.8 deg from hanging'):
+        self_test(EmulatedLink(initial=(0.0, math.pi - 0.52, 0.0, 0.0), held=True))
+    with pytest.raises(SelfTestError, match='answers/s, below 100'):
+        self_test(EmulatedLink(answer_every=20))
+    link = EmulatedLink()
+    link.device.frozen = True  # the encoders stop counting: as if nothing moved
+    with pytest.raises(SelfTestError, match='turned the arm'):
+        self_test(link)
+
+
+def test_a_host_held_up_before_it_reads_an_answer_does_not_refuse_the_next_one():
+    """
+    The device counts from the earlier packet's sending to the later answer's reading.
+
+    A host that read one answer 20 ms late (a stall of its own) sees the next answer's stamp
+    20 ms on after 1 ms of its reads: in step, as the device's clock is. A stamp 256 times too
+    far (a byte out of step) is still refused.
+    """
+    client = DeviceClient(link=None)
+    client._check_stamp(1_000, 0.0000, 0.0210)  # sent at 0, read 21 ms later
+    client._check_stamp(21_500, 0.0212, 0.0220)  # the next exchange: 1 ms on
+    with pytest.raises(protocol.ProtocolError, match='out of step'):
+        client._check_stamp(21_500 + 256 * 1_000, 0.0221, 0.0230)
+    with pytest.raises(protocol.ProtocolError, match='out of step'):
+        client._check_stamp(21_400, 0.0231, 0.0240)  # backwards

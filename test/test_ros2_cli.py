@@ -13,6 +13,7 @@ import os
 import signal
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from furuta_ros.bag.reader import BagReader
 from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.plant import PlantParams
@@ -431,38 +432,74 @@ def test_hardware_launch_swings_the_fake_robot_up_from_hanging(domain_env, comma
     """
     hardware.launch.py fake:=true swing_up:=true: the robot emulated as it starts, hanging.
 
-    The driver configures and activates itself with the pendulum hanging still, which opens
-    its torque gate (catch_or_hanging); the robot's swing-up gains (rate servo behind the
-    24 V motor) bring the pendulum up and LQR holds it, the arm inside its soft limit.
+    configure runs the self-test (the pulse, the directions); activate, with the pendulum
+    hanging still, opens the torque gate (catch_or_hanging); the robot's swing-up gains (rate
+    servo behind the 24 V motor) bring the pendulum up and LQR holds it, the arm inside its
+    soft limit.
     """
     env, domain = domain_env
     port = tmp_path / 'ttyFURUTA'
     core = os.cpu_count() - 1
     setup = tmp_path / 'setup.yaml'
     setup.write_text(f'fake_device:\n  ros__parameters:\n    cpu_affinity: {core}\n'
-                     f'hardware_driver:\n  ros__parameters:\n    cpu_affinity: {core}\n')
+                     f'hardware_driver:\n  ros__parameters:\n    cpu_affinity: {core}\n'
+                     '    self_test: true\n')
+    launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
+                      f'port:={port}', 'swing_up:=true', 'autostart:=false',
+                      f'params_file:={setup}', env=env, name='launch')
+    _wait_for_node(env, '/hardware_driver')
     peer = Peer(domain)
     try:
         truth = peer.collect(JointState, '/fake_device/true_state', OBSERVE)
-        launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
-                          f'port:={port}', 'swing_up:=true', f'params_file:={setup}',
-                          env=env, name='launch')
-        deadline = time.monotonic() + 60.0
-        while not truth and time.monotonic() < deadline:
-            peer.spin_for(0.2)
+        diagnostics = peer.collect(DiagnosticArray, '/diagnostics')
+        assert peer.wait_until(lambda: len(truth) > 10, 30.0)
+        _lifecycle_set(env, commands, peer, 'configure')
+        peer.spin_for(3.0)  # the pulse's swing dies down: the gate wants a still pendulum
+        del truth[:]
+        _lifecycle_set(env, commands, peer, 'activate')
         peer.spin_for(12.0)
     finally:
         peer.close()
     errors = [math.degrees(abs(math.remainder(m.position[1], 2 * math.pi))) for m in truth]
-    assert len(errors) > 1000 and errors[0] > 170.0, errors[:5]  # hanging at the start
+    assert len(errors) > 1000 and errors[0] > 170.0, errors[:5]  # hanging at activate
     caught = next((k for k, error in enumerate(errors) if error < 1.0), None)
     assert caught is not None, (errors[::50], launch.output()[-3000:])
     held = sorted(errors[-300:])  # the last 3 s (100 Hz)
     arm = max(abs(m.position[0]) for m in truth)
-    print(f'upright {caught / 100:.2f} s after the first state; last 3 s: median '
+    print(f'upright {caught / 100:.2f} s after activate; last 3 s: median '
           f'{held[len(held) // 2]:.2f} deg, max {held[-1]:.1f} deg; arm at most {arm:.2f} rad')
     assert held[-1] < 15.0 and held[len(held) // 2] < 1.0, errors[::25]
     assert arm < 2.0 * math.pi
+    driver = [status for array in diagnostics for status in array.status
+              if status.name == 'hardware_driver: device']
+    assert driver and all(status.level != DiagnosticStatus.ERROR for status in driver), [
+        status.message for status in driver if status.level == DiagnosticStatus.ERROR]
     log = _ctrl_c_ends_cleanly(launch)
-    done = next(line for line in log.splitlines() if '[hardware_driver]: done:' in line)
-    assert done.endswith('faults='), done
+    assert 'self-test passed' in log, log[-3000:]
+
+
+def test_the_self_test_refuses_to_configure_a_robot_wired_the_other_way(
+        domain_env, commands, tmp_path):
+    """
+    The fake robot's pendulum encoder counts the other way; the driver's conventions do not.
+
+    With ``self_test: true`` configure pulses the motor, sees the pendulum swing backwards and
+    fails, with the reason in the log: the driver stays unconfigured, activate is not there.
+    """
+    env, domain = domain_env
+    port = tmp_path / 'ttyFURUTA'
+    setup = tmp_path / 'setup.yaml'
+    setup.write_text('fake_device:\n  ros__parameters:\n    encoder_signs: [1.0, 1.0]\n'
+                     'hardware_driver:\n  ros__parameters:\n    self_test: true\n')
+    launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
+                      f'port:={port}', 'autostart:=false', f'params_file:={setup}', env=env,
+                      name='launch')
+    _wait_for_node(env, '/hardware_driver')
+    out = ros2(env, 'lifecycle', 'set', '/hardware_driver', 'configure', timeout_s=60)
+    assert 'Transitioning successful' not in out.stdout, out.stdout
+    assert ros2(env, 'lifecycle', 'get', '/hardware_driver').stdout.startswith('unconfigured')
+    out = ros2(env, 'lifecycle', 'set', '/hardware_driver', 'activate', timeout_s=60)
+    assert 'Transitioning successful' not in out.stdout, out.stdout
+    log = _ctrl_c_ends_cleanly(launch)
+    assert 'configure failed: self-test:' in log and 'pendulum_sign is reversed' in log, (
+        log[-3000:])

@@ -38,6 +38,7 @@ from . import protocol
 from .link import DeviceClient, LinkError, SerialLink
 from .safety import DriverLimits, SafetySupervisor, state_from_answer
 from .scheduling import set_cpu_affinity, set_realtime_priority
+from .selftest import run_self_test, SelfTestError, SelfTestSettings
 from ..core.motor import MotorParams
 from ..core.timing import LatencyHistogram, LoopStats
 
@@ -62,6 +63,7 @@ class ExchangeSettings:
     cpu_affinity: int = -1
     limits: DriverLimits = field(default_factory=DriverLimits)
     motor: MotorParams = field(default_factory=MotorParams)
+    self_test: SelfTestSettings = None  # None: no self-test at configure
 
 
 class ExchangeLoop:
@@ -171,15 +173,28 @@ class ExchangeLoop:
         self.send(('reply', kind, success, text))
 
     def _request_configure(self, reset_device):
+        passed = ''
         try:
             self._connect()
             if reset_device:
                 self._reset_device()
-        except LinkError as error:
+            if self.settings.self_test is not None:
+                passed = '; ' + self._self_test()
+        except (LinkError, SelfTestError) as error:
             self._close_port()
             return False, str(error)
         self.configured = True
-        return True, f'{self.settings.port} open' + (', device reset' if reset_device else '')
+        return True, (f'{self.settings.port} open' + (', device reset' if reset_device else '')
+                      + passed)
+
+    def _self_test(self):
+        """Pulse the motor and read the directions back (furuta_ros.hardware.selftest)."""
+        def exchange(negative, duty):
+            return self.client.exchange(protocol.pack_step(negative, duty),
+                                        protocol.Command(protocol.STEP, negative=negative,
+                                                         duty=duty))
+        return run_self_test(exchange, self.settings.limits, self.settings.self_test,
+                             self.settings.period_s)
 
     def _reset_device(self):
         """

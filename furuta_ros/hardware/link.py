@@ -126,13 +126,14 @@ class DeviceClient:
         self.short_answers = 0
         self.bad_answers = 0
         self.last_error = ''
-        self._last_stamp = None  # (stamp, host time) of the last answer taken
-        self._new_clock = []  # (stamp, host time) of rejected answers counting in step
+        self._last_stamp = None  # (stamp, sent, read) of the last answer taken
+        self._new_clock = []  # (stamp, sent, read) of refused answers counting in step
 
     def exchange(self, packet, sent=None):
         """Send one packet, return its checked Answer or None."""
         self.exchanges += 1
         self.link.flush_input()
+        sent_s = time.monotonic()
         self.link.write(packet)
         data = self.link.read_exact(protocol.ANSWER_SIZE, self.timeout_s)
         if len(data) < protocol.ANSWER_SIZE:
@@ -145,60 +146,73 @@ class DeviceClient:
             return None
         try:
             answer = protocol.parse_answer(data, sent)
-            self._check_stamp(answer.timestamp_us, time.monotonic())
+            self._check_stamp(answer.timestamp_us, sent_s, time.monotonic())
         except protocol.ProtocolError as error:
             self.bad_answers += 1
             self.last_error = str(error)
             return None
         return answer
 
-    def _check_stamp(self, stamp_us, wall_s):
+    def _check_stamp(self, stamp_us, sent_s, received_s):
         """
         Raise ProtocolError unless the device clock moved forward, and no faster than the host's.
 
         Answers shifted by a byte, which can pass every other check at zero duty, carry a
         stamp 256 times too large or too small. A device that rebooted starts its clock
         again: its clock is taken once the refused answers have counted forward at the host's
-        rate (CLOCK_RATE_RANGE) for NEW_CLOCK_SPAN_S.
+        rate (CLOCK_RATE_RANGE) for NEW_CLOCK_SPAN_S. The host knows when the device stamped
+        an answer only to within the exchange, from sending the packet to reading the answer
+        (``sent_s``, ``received_s``): a host held up between the device's answer and its read
+        must not make the next answer's step look too fast.
         """
+        window = (stamp_us, sent_s, received_s)
         last = self._last_stamp
-        if last is None or _in_step(last, (stamp_us, wall_s)):
-            self._accept_clock(stamp_us, wall_s)
+        if last is None or _in_step(last, window):
+            self._accept_clock(window)
             return
         candidates = self._new_clock
-        if candidates and not _in_step(candidates[-1], (stamp_us, wall_s)):
+        if candidates and not _in_step(candidates[-1], window):
             candidates.clear()
-        candidates.append((stamp_us, wall_s))
+        candidates.append(window)
         if _counts_at_host_rate(candidates[0], candidates[-1]):
-            self._accept_clock(stamp_us, wall_s)
+            self._accept_clock(window)
             return
         raise protocol.ProtocolError(f'device clock went from {last[0]} to {stamp_us} us: '
                                      'out of step')
 
-    def _accept_clock(self, stamp_us, wall_s):
+    def _accept_clock(self, window):
         self._new_clock = []
-        self._last_stamp = (stamp_us, wall_s)
+        self._last_stamp = window
 
 
-# The host reads an answer up to about a millisecond after the device stamped it.
+# The firmware stamps an answer in its loop pass before the packet arrives (firmware.ino:
+# the answer carries the previous pass's state), and the host reads it up to about a
+# millisecond after.
 READ_SLACK_US = 1000.0
 
 
 def _in_step(earlier, later):
-    """Return True if the device clock can go from (stamp, host time) ``earlier`` to ``later``."""
+    """
+    Return True if the device clock can go from ``earlier`` to ``later``.
+
+    Each is (stamp us, host time the packet was sent, host time its answer was read); the
+    device can have counted at most from the earlier packet's sending to the later answer's
+    reading.
+    """
     step_us = (later[0] - earlier[0]) % 2 ** 32
-    wall_us = max(0.0, (later[1] - earlier[1]) * 1e6)
+    wall_us = max(0.0, (later[2] - earlier[1]) * 1e6)
     return 0 < step_us < min(MAX_STAMP_STEP_US, CLOCK_RATE_RANGE[1] * wall_us + READ_SLACK_US)
 
 
 def _counts_at_host_rate(first, last):
-    """Return True if (stamp, host time) ``first`` to ``last`` span a new clock at host rate."""
-    wall_us = (last[1] - first[1]) * 1e6
-    if wall_us < NEW_CLOCK_SPAN_S * 1e6:
+    """Return True if the windows ``first`` to ``last`` span a new clock at the host's rate."""
+    shortest_us = (last[1] - first[2]) * 1e6  # from the first read to the last send
+    if shortest_us < NEW_CLOCK_SPAN_S * 1e6:
         return False
+    longest_us = (last[2] - first[1]) * 1e6
     step_us = (last[0] - first[0]) % 2 ** 32
     low, high = CLOCK_RATE_RANGE
-    return low * wall_us - READ_SLACK_US <= step_us <= high * wall_us + READ_SLACK_US
+    return low * shortest_us - READ_SLACK_US <= step_us <= high * longest_us + READ_SLACK_US
 
 
 def open_pty(link_path):

@@ -46,9 +46,18 @@ from ..core.params import load_parameters, ParameterError, require_float, requir
 from ..core.params import require_pair
 from ..hardware.exchange import ExchangeProcess, ExchangeSettings
 from ..hardware.safety import DriverLimits
+from ..hardware.selftest import SelfTestSettings
 
 MOTOR_FILE = 'motor_armandpl.yaml'
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+
+
+def _self_test_settings(values):
+    """Return the self-test's settings (checked whether it runs or not), None if off."""
+    pulse = SelfTestSettings(
+        duty=require_float(values, 'self_test_duty', 0.0, 0.5, inclusive=False),
+        pulse_s=require_float(values, 'self_test_pulse_s', 0.005, 0.5))
+    return pulse if values['self_test'] else None
 
 
 class HardwareDriver(LifecycleNode):
@@ -114,6 +123,10 @@ class HardwareDriver(LifecycleNode):
         add('link_timeout_s', 0.5, 'no valid answer for this long latches a link fault (the '
                                    "device's own watchdog stops the motor after 0.5 s)")
         add('reset_on_configure', True, 'RESET the device on configure (pendulum hanging!)')
+        add('self_test', False, 'at configure, pulse the motor and refuse a wrong direction, a '
+                                'pendulum off hanging or a slow link (hardware/selftest.py)')
+        add('self_test_duty', SelfTestSettings.duty, "the self-test pulse's duty fraction")
+        add('self_test_pulse_s', SelfTestSettings.pulse_s, "the self-test pulse's length, s")
         add('autostart', False, 'configure and activate at start')
         add('reconnect_backoff_s', [0.1, 2.0], '[first, longest] wait between reopen attempts')
         add('stats_period_s', 1.0, 'period of /diagnostics')
@@ -146,6 +159,7 @@ class HardwareDriver(LifecycleNode):
             realtime_priority=require_int(values, 'realtime_priority', 0, 99),
             cpu_affinity=require_int(values, 'cpu_affinity', -1, os.cpu_count() - 1),
             limits=DriverLimits.from_parameters(values),
+            self_test=_self_test_settings(values),
             motor=MotorParams.from_parameters(
                 {k: v for k, v in values.items() if k.startswith('motor.')}))
 
