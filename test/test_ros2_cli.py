@@ -86,15 +86,23 @@ def test_ros2_pkg_executables_lists_every_node(workspace):
 
 
 def test_the_readme_launch_runs_moreno_in_lockstep_and_ends_with_the_plant(
-        domain_env, commands):
-    """README: ros2 launch ... controller_type:=moreno mode:=lockstep scenario:=disturbed."""
+        domain_env, commands, tmp_path):
+    """
+    README: ros2 launch ... controller_type:=moreno mode:=lockstep scenario:=disturbed.
+
+    The plant starts once the controller and the injector (2 subscribers of /joint_states)
+    are matched; this test's reader is counted too (``wait_for_subscribers: 3``), or the
+    lockstep run can be 6 s on before a loaded machine matches it.
+    """
     env, domain = domain_env
+    wait = tmp_path / 'wait.yaml'
+    wait.write_text('plant_simulator:\n  ros__parameters:\n    wait_for_subscribers: 3\n')
     peer = Peer(domain)
     states = peer.collect(JointState, '/joint_states', LOSSLESS)
     try:
         launch = commands('ros2', 'launch', 'furuta_ros', 'sim.launch.py',
                           'controller_type:=moreno', 'mode:=lockstep', 'scenario:=disturbed',
-                          env=env, name='launch')
+                          f'params_file:={wait}', env=env, name='launch')
         deadline = time.monotonic() + 240.0
         while launch.popen.poll() is None and time.monotonic() < deadline:
             peer.spin_for(0.1)
@@ -113,8 +121,8 @@ def test_the_readme_launch_runs_moreno_in_lockstep_and_ends_with_the_plant(
     state = np.array([(m.position[0], m.position[1], m.velocity[0], m.velocity[1])
                       for m in states])
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in states])
-    # This test's reader is not one the plant waits for, and may match after its first
-    # states: compare each state it got with the offline one of the same stamp.
+    # The plant waited for this reader: every state from the first, each compared with the
+    # offline one of the same stamp.
     index = np.round(stamps * 1000.0).astype(int)
     assert np.array_equal(index, np.arange(index[0], 10001)) and index[0] < 5000, index[:3]
     within = index < len(reference.t)
