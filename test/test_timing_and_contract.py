@@ -1,6 +1,8 @@
 """Loop statistics, disturbance schedules and message rules against known answers."""
 
+import ast
 import math
+import os
 
 from furuta_ros.core import disturbance
 from furuta_ros.core.contract import (
@@ -9,6 +11,7 @@ from furuta_ros.core.simulate import Pulse
 from furuta_ros.core.timing import LoopStats
 import numpy as np
 import pytest
+from rclpy.qos import QoSProfile
 
 
 def test_loop_stats_of_a_known_sequence():
@@ -110,3 +113,46 @@ def test_latency_histogram_percentiles_of_a_known_set():
     assert histogram.max_s == pytest.approx(99.5e-6)
     histogram.record(5.0)  # beyond the range: counted in the last bin, max kept exactly
     assert histogram.count == 101 and histogram.max_s == 5.0
+
+
+def _string_constants(path):
+    """Yield (line, text) of every string constant of a module but its docstrings."""
+    tree = ast.parse(open(path).read())
+    docstrings = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                docstrings.add(id(body[0].value))
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Constant) and isinstance(node.value, str)
+                and id(node) not in docstrings):
+            yield node.lineno, node.value
+
+
+def test_every_topic_name_is_spelled_in_the_contract_only():
+    """Nodes, recorder, tools, analysis and launch files import the names from core.contract."""
+    from furuta_ros.core import contract
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    names = {topic.name for topic in contract.TOPICS}
+    found = []
+    for folder in ('furuta_ros', 'launch'):
+        for directory, _, files in os.walk(os.path.join(root, folder)):
+            for name in files:
+                path = os.path.join(directory, name)
+                if not name.endswith('.py') or path == contract.__file__:
+                    continue
+                found += [f'{os.path.relpath(path, root)}:{line}: {text}'
+                          for line, text in _string_constants(path) if text in names]
+    assert found == []
+
+
+def test_the_contract_s_qos_roles_are_profiles_and_its_types_resolve():
+    from furuta_ros.core.contract import RECORDED_TOPICS, TOPICS
+    from furuta_ros.nodes import qos
+    from furuta_ros.nodes.recorder import DEFAULT_TOPICS, message_class
+    for topic in TOPICS:
+        for role in topic.publisher_qos + topic.subscriber_qos:
+            assert isinstance(getattr(qos, role), QoSProfile), (topic.name, role)
+        assert message_class(topic.type_name).__name__ == topic.type_name.split('/')[-1]
+    assert DEFAULT_TOPICS == list(RECORDED_TOPICS)

@@ -17,10 +17,10 @@ import numpy as np
 from ..bag.cdr import decode_joint_states
 from ..bag.reader import BagError, BagReader
 from ..core.contract import ARM_JOINT, InvalidMessage, PENDULUM_JOINT, state_from_joint_state
+from ..core.contract import STATE_TOPIC, TOPIC_TYPES
 from ..core.metrics import run_outcome
 
-STATE_TOPIC = '/joint_states'
-STATE_TYPE = 'sensor_msgs/msg/JointState'
+STATE_TYPE = TOPIC_TYPES[STATE_TOPIC]
 
 
 @dataclass

@@ -14,6 +14,7 @@ import numpy as np
 from .experiments import (
     decay_rate, DISTURBANCE, DISTURBED, EXTRA_CONTROLLERS, fmt, INITS, linear_eigenvalues,
     load_plant, NEURON_COUNTS, NOMINAL, PAPER, PAPER_CONTROLLERS, RANDOM_SEED, select)
+from ..core.contract import COMMAND_TOPIC, STATE_TOPIC
 from ..core.controllers import load_controller
 from ..core.plant import PlantParams
 from ..core.simulate import simulate
@@ -335,8 +336,8 @@ def _graph_section(rows):
             f'| {row["table"][6:]} | {row["scenario"]} | {NAMES[row["controller"]]} | '
             f'{_cell([row], "rms_e1_deg")} | {_cell(offline, "rms_e1_deg")} | '
             f'{fmt(row["max_deviation_from_offline_rad"])} | {row["states"]} / '
-            f'{row["commands"]} | {_published_recorded(row, "/joint_states")} | '
-            f'{_published_recorded(row, "/effort_controller/commands")} | '
+            f'{row["commands"]} | {_published_recorded(row, STATE_TOPIC)} | '
+            f'{_published_recorded(row, COMMAND_TOPIC)} | '
             f'{"-" if served is None else f"{100 * served:.1f} %"} | '
             f'{"-" if rate is None else f"{rate:.0f}"} |')
     return '\n'.join(lines) + '\n\n'

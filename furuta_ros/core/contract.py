@@ -1,19 +1,74 @@
 """
-The topic contract's content rules, as pure functions (no rclpy): what a message must hold.
+The topic contract (no rclpy): every topic's name, type and QoS roles, and the content rules.
 
 docs/architecture.md, "Topic contract": ``/joint_states`` names ``[arm_joint,
 pendulum_joint]`` (any order, others ignored), with position and velocity for every name, all
 finite; the command is ``data = [u]``, one finite torque in N*m. Violations raise
 InvalidMessage with a reason a person can act on; the nodes log it (throttled) and drop the
 message, so it never reaches a controller.
+
+The names are the only spelling of the topics in the package: nodes, the recorder, the tools,
+the analysis and the launch files import them from here. Each topic's QoS roles are the
+profile names of ``furuta_ros.nodes.qos`` (where each profile's depth has its reason).
 """
 
+from dataclasses import dataclass
 import math
 import struct
 
 ARM_JOINT = 'arm_joint'
 PENDULUM_JOINT = 'pendulum_joint'
 JOINT_NAMES = (ARM_JOINT, PENDULUM_JOINT)
+
+STATE_TOPIC = '/joint_states'
+COMMAND_TOPIC = '/effort_controller/commands'
+DISTURBANCE_TOPIC = '/disturbance'
+INTERNALS_TOPIC = '/controller/internals'  # the controller's ``~/internals``
+REFERENCE_TOPIC = '/arm_reference'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+CLOCK_TOPIC = '/clock'
+TRUE_STATE_TOPIC = '/fake_device/true_state'  # the fake device's ``~/true_state``
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the contract: who writes it, with which QoS profiles, who reads it."""
+
+    name: str
+    type_name: str
+    publishers: tuple
+    publisher_qos: tuple
+    subscribers: tuple
+    subscriber_qos: tuple
+
+
+TOPICS = (
+    Topic(STATE_TOPIC, 'sensor_msgs/msg/JointState', ('plant_simulator', 'hardware_driver'),
+          ('STATE_PUBLISHER', 'STATE_PUBLISHER_LOCKSTEP'),
+          ('controller', 'disturbance_injector', 'arm_reference', 'recorder'),
+          ('STATE_CONTROL', 'STATE_PEEK', 'RECORD')),
+    Topic(COMMAND_TOPIC, 'std_msgs/msg/Float64MultiArray', ('controller',),
+          ('COMMAND_PUBLISHER',), ('plant_simulator', 'hardware_driver', 'recorder'),
+          ('COMMAND_PLANT', 'RECORD')),
+    Topic(DISTURBANCE_TOPIC, 'sensor_msgs/msg/JointState', ('disturbance_injector',),
+          ('DISTURBANCE',), ('plant_simulator', 'recorder'), ('DISTURBANCE_PLANT', 'RECORD')),
+    Topic(INTERNALS_TOPIC, 'std_msgs/msg/Float64MultiArray', ('controller',), ('SIGNALS',),
+          ('recorder',), ('RECORD',)),
+    Topic(REFERENCE_TOPIC, 'sensor_msgs/msg/JointState', ('arm_reference',), ('REFERENCE',),
+          ('controller',), ('REFERENCE_CONTROL',)),
+    Topic(DIAGNOSTICS_TOPIC, 'diagnostic_msgs/msg/DiagnosticArray',
+          ('plant_simulator', 'controller', 'hardware_driver'), ('SIGNALS',), ('recorder',),
+          ('RECORD',)),
+    Topic(CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock', ('plant_simulator', 'replayer'),
+          ('CLOCK', 'REPLAY'), ('every node under use_sim_time', 'recorder'), ('RECORD',)),
+    Topic(TRUE_STATE_TOPIC, 'sensor_msgs/msg/JointState', ('fake_device',), ('TRUTH',),
+          ('tests',), ('TRUTH',)),
+)
+TOPIC_TYPES = {topic.name: topic.type_name for topic in TOPICS}
+# What the recorder records by default, and the order in which ``furuta-ros run`` checks a
+# run's bag against what the nodes published.
+RECORDED_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, DISTURBANCE_TOPIC, INTERNALS_TOPIC,
+                   DIAGNOSTICS_TOPIC, CLOCK_TOPIC)
 
 
 class InvalidMessage(ValueError):

@@ -19,15 +19,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import qos
-from .plant_simulator import stamp_from_ns, STATE_TOPIC
+from .plant_simulator import stamp_from_ns
 from .runtime import declare, parameter_values, PlantTimeOrigin, reject_undeclared, run_node
-from ..core.contract import JOINT_NAMES
+from ..core.contract import JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD
 from ..core.disturbance import MAX_TIME_S
 from ..core.params import ParameterError, require_choice, require_float
 from ..core.simulate import ArmReference
 
-REFERENCE_TOPIC = '/arm_reference'
 KINDS = ('none', 'step', 'sine')
 
 

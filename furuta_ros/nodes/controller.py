@@ -48,11 +48,11 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from . import qos
-from .arm_reference import REFERENCE_TOPIC
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
-from .plant_simulator import COMMAND_TOPIC, ns_from_stamp, PEER_CHECK_S, STATE_TOPIC
+from .plant_simulator import ns_from_stamp, PEER_CHECK_S
 from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
-from ..core.contract import InvalidMessage, JOINT_NAMES, state_from_joint_state
+from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, InvalidMessage, JOINT_NAMES
+from ..core.contract import REFERENCE_TOPIC, state_from_joint_state, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD, spec_value, SWINGUP_SPECS, TORQUE_LIMIT_MAX_NM
 from ..core.controllers import (
     CONTROLLER_TYPES, make_controller, make_swingup, PARAMETER_PREFIX, PARAMETER_SPECS)
@@ -127,7 +127,7 @@ class ControllerNode(Node):
         self._one_plant = SolePublisher(self, STATE_TOPIC, own=0, allowed=1)
         self._checked_peers = False
         self._seniority = Seniority(self, ('controller: law',), 'published')
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos.SIGNALS)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(PEER_CHECK_S, self._check_peers)
         self.add_on_set_parameters_callback(self._on_set_parameters)

@@ -37,10 +37,9 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .peers import SolePublisher
-from .plant_simulator import COMMAND_TOPIC, STATE_TOPIC
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
 from .runtime import ThrottledWarnings
-from ..core.contract import JOINT_NAMES
+from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, JOINT_NAMES, STATE_TOPIC
 from ..core.motor import MotorParams
 from ..core.params import load_parameters, ParameterError, require_float, require_int
 from ..core.params import require_pair
@@ -85,7 +84,7 @@ class HardwareDriver(LifecycleNode):
         self._last_stamp_ns = 0
         self.state_pub = self.create_lifecycle_publisher(JointState, STATE_TOPIC,
                                                          qos.STATE_PUBLISHER)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos.SIGNALS)
         self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                  qos.COMMAND_PLANT, raw=True)  # read in place
         self.create_service(Trigger, '~/estop', self._on_estop)

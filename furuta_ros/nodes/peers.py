@@ -22,6 +22,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from .qos import keep_last
+from ..core.contract import DIAGNOSTICS_TOPIC
 
 # This process, as its /diagnostics say it: a namesake's entries carry another.
 INSTANCE = f'{socket.gethostname()}:{os.getpid()}'
@@ -108,7 +109,7 @@ class Seniority:
         self.status_names, self.age_key, self.seniors = set(status_names), age_key, set(seniors)
         self.fresh_s = fresh_s
         self.ages = {}  # instance -> (latest age, monotonic time it was heard)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
                                  keep_last(50))
 
     def _on_diagnostics(self, array):

@@ -51,7 +51,8 @@ from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
 from .runtime import running, spin_until, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
-from ..core.contract import InvalidMessage, JOINT_NAMES, joint_torques, wrap_angle
+from ..core.contract import CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, DISTURBANCE_TOPIC
+from ..core.contract import InvalidMessage, JOINT_NAMES, joint_torques, STATE_TOPIC, wrap_angle
 from ..core.controllers import ARM_ANGLE_MAX_RAD, TORQUE_LIMIT_MAX_NM
 from ..core.motor import MotorParams
 from ..core.params import load_parameters, require_choice, require_float
@@ -61,9 +62,6 @@ from ..core.plausibility import sampling_rate_bound
 from ..core.timing import LatencyHistogram, LoopStats
 
 MODES = ('realtime', 'lockstep')
-STATE_TOPIC = '/joint_states'
-COMMAND_TOPIC = '/effort_controller/commands'
-DISTURBANCE_TOPIC = '/disturbance'
 READERS_STEADY_S = 0.3  # the graph's readers must all be matched and unchanged this long
 PEER_CHECK_S = 0.5  # how often the graph is asked for a second publisher (200 us a lookup)
 
@@ -135,9 +133,9 @@ class PlantSimulator(Node):
         self.state_pub = self.create_publisher(
             JointState, STATE_TOPIC,
             qos.STATE_PUBLISHER_LOCKSTEP if self.mode == 'lockstep' else qos.STATE_PUBLISHER)
-        self.clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
+        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, qos.CLOCK)
                           if self.publish_clock else None)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.SIGNALS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos.SIGNALS)
         self.command_sub = self.create_subscription(
             Float64MultiArray, COMMAND_TOPIC, self._on_command,
             qos.keep_last(require_int(values, 'command_queue_depth', 1, 10000)), raw=True)
@@ -437,7 +435,7 @@ class PlantSimulator(Node):
         """
         writers = [(self.state_pub, STATE_TOPIC)]
         if self.clock_pub is not None:
-            writers.append((self.clock_pub, '/clock'))
+            writers.append((self.clock_pub, CLOCK_TOPIC))
         # Endpoints are discovered one by one too: all matched must also hold still for a while.
         last_counts, steady_since = None, time.monotonic()
         while self._running() and time.monotonic() < deadline:

@@ -32,17 +32,11 @@ from . import qos
 from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from ..bag import layout
 from ..bag.writer import QueuedBagWriter
+from ..core.contract import CLOCK_TOPIC, RECORDED_TOPICS, TOPIC_TYPES
 from ..core.params import ParameterError, require_float, require_int
 
-CONTRACT_TYPES = {
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/effort_controller/commands': 'std_msgs/msg/Float64MultiArray',
-    '/disturbance': 'sensor_msgs/msg/JointState',
-    '/controller/internals': 'std_msgs/msg/Float64MultiArray',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-    '/clock': 'rosgraph_msgs/msg/Clock',
-}
-DEFAULT_TOPICS = list(CONTRACT_TYPES)
+CONTRACT_TYPES = {name: TOPIC_TYPES[name] for name in RECORDED_TOPICS}
+DEFAULT_TOPICS = list(RECORDED_TOPICS)
 _CLOCK = struct.Struct('<iI')
 
 
@@ -201,11 +195,11 @@ class Recorder(Node):
         # (receive stamp, sim time) of the latest /clock messages, to date each message by the
         # clock that had arrived when it arrived: see _sim_log_time.
         self._clock_history = []
-        self._record_clock = '/clock' in values['topics']
+        self._record_clock = CLOCK_TOPIC in values['topics']
         if self._sim_time and not self._record_clock:
             # Nothing spins this node's executor, so its TimeSource never sees /clock: the
             # recorder follows sim time from the /clock messages it takes itself.
-            self._subscribe('/clock', CONTRACT_TYPES['/clock'], qos.RECORD)
+            self._subscribe(CLOCK_TOPIC, CONTRACT_TYPES[CLOCK_TOPIC], qos.RECORD)
         for topic in values['topics']:
             if topic in CONTRACT_TYPES:
                 self._subscribe(topic, CONTRACT_TYPES[topic], qos.RECORD)
@@ -226,7 +220,7 @@ class Recorder(Node):
                                                 lambda _msg: None, qos, raw=True,
                                                 callback_group=self._taken_here)
         self._drained.append((topic, type_name, subscription))
-        self._drained.sort(key=lambda entry: entry[0] == '/clock')
+        self._drained.sort(key=lambda entry: entry[0] == CLOCK_TOPIC)
 
     def finished(self):
         """Return True once drive() has closed on idleness (runtime.spin then stops too)."""
@@ -297,7 +291,7 @@ class Recorder(Node):
         # /clock still waiting, so the clocks it may follow are all in the history by then.
         taken = [(topic, type_name, list(self._take(subscription)))
                  for topic, type_name, subscription in self._drained]
-        if taken and taken[-1][0] == '/clock':
+        if taken and taken[-1][0] == CLOCK_TOPIC:
             for data, info in taken[-1][2]:
                 # rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec.
                 sec, nanosec = _CLOCK.unpack_from(data, 4)
@@ -305,7 +299,7 @@ class Recorder(Node):
         count = 0
         for topic, type_name, messages in taken:
             count += len(messages)
-            if not messages or (topic == '/clock' and not self._record_clock):
+            if not messages or (topic == CLOCK_TOPIC and not self._record_clock):
                 continue
             if topic not in self._registered:
                 self._register(topic, type_name)  # queued ahead of its messages

@@ -24,6 +24,7 @@ from .recorder import message_class
 from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from .runtime import wait_for_acks
 from ..bag.reader import BagReader
+from ..core.contract import CLOCK_TOPIC
 from ..core.params import ParameterError, require_float
 
 
@@ -64,7 +65,7 @@ class Replayer(Node):
         for topic in sorted({m.topic for m in self.messages}):
             self.replay_pubs[topic] = self.create_publisher(
                 message_class(types[topic]), self.remap.get(topic, topic), qos.REPLAY)
-        self.clock_pub = (self.create_publisher(Clock, '/clock', qos.REPLAY)
+        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, qos.REPLAY)
                           if values['publish_clock'] else None)
         self.replies = 0
         if values['lockstep_reply']:
@@ -79,7 +80,7 @@ class Replayer(Node):
     def _load(self, values):
         topics = [t for t in values['topics'] if t]
         with BagReader(values['bag']) as reader:
-            chosen = topics or [t for t in reader.topics if t != '/clock']
+            chosen = topics or [t for t in reader.topics if t != CLOCK_TOPIC]
             messages = list(reader.messages(chosen))
         if messages:
             first = messages[0].log_time_ns + int(values['start_offset_s'] * 1e9)

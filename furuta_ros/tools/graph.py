@@ -22,14 +22,13 @@ import time
 import numpy as np
 
 from .compose import NodeSpec, PLANTS
-from ..core.contract import JOINT_NAMES
+from ..core.contract import COMMAND_TOPIC, DISTURBANCE_TOPIC, JOINT_NAMES, RECORDED_TOPICS
+from ..core.contract import STATE_TOPIC
 from ..core.metrics import FALL_LIMIT_RAD
 
 __all__ = ['DomainLease', 'graph_environment', 'NodeSpec', 'Process', 'run_graph']
 
 PACKAGE = 'furuta_ros'
-RECORDED_TOPICS = ('/joint_states', '/effort_controller/commands', '/controller/internals',
-                   '/disturbance', '/clock')
 DOMAIN_RANGE = (20, 99)
 LOCK_DIR = os.path.join(tempfile.gettempdir(), 'furuta_ros_domains')
 
@@ -208,9 +207,9 @@ class _Collector:
         self.commands = _Columns(1)
         self.late_fall_ns = None
         if subscribe:
-            self.node.create_subscription(JointState, '/joint_states', self._on_state,
+            self.node.create_subscription(JointState, STATE_TOPIC, self._on_state,
                                           lossless)
-            self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
+            self.node.create_subscription(Float64MultiArray, COMMAND_TOPIC,
                                           self._on_command, lossless)
         from rclpy.experimental import EventsExecutor
         self.executor = EventsExecutor(context=self.context)
@@ -327,9 +326,9 @@ def _wait_for_peers(collector, processes, timeout_s):
     """Wait until the started nodes' publishers are visible (or one of them has died)."""
     wanted = []
     if 'controller' in processes:
-        wanted.append('/effort_controller/commands')
+        wanted.append(COMMAND_TOPIC)
     if 'disturbance_injector' in processes:
-        wanted.append('/disturbance')
+        wanted.append(DISTURBANCE_TOPIC)
     recorded = RECORDED_TOPICS if 'recorder' in processes else ()
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

@@ -18,6 +18,7 @@ import numpy as np
 
 from .compose import MODES, plant_of, QUBE, RUN_READINGS, sim_graph
 from .graph import run_graph
+from ..core.contract import COMMAND_TOPIC, INTERNALS_TOPIC, STATE_TOPIC
 from ..core.metrics import FALL_LIMIT_RAD, run_outcome, swingup_metrics
 from ..core.params import ParameterError
 from ..core.plant import READINGS
@@ -123,11 +124,11 @@ def published_counts(logs):
     counts = {}
     plant = plant_summary(logs)
     if 'published_states' in plant:
-        counts['/joint_states'] = int(plant['published_states'])
+        counts[STATE_TOPIC] = int(plant['published_states'])
     match = re.search(r'\[controller\]: done: published=(\d+) ', logs.get('controller', ''))
     if match:
-        counts['/effort_controller/commands'] = int(match.group(1))
-        counts['/controller/internals'] = int(match.group(1))
+        counts[COMMAND_TOPIC] = int(match.group(1))
+        counts[INTERNALS_TOPIC] = int(match.group(1))
     return counts
 
 
