@@ -156,3 +156,34 @@ def test_the_contract_s_qos_roles_are_profiles_and_its_types_resolve():
             assert isinstance(getattr(qos, role), QoSProfile), (topic.name, role)
         assert message_class(topic.type_name).__name__ == topic.type_name.split('/')[-1]
     assert DEFAULT_TOPICS == list(RECORDED_TOPICS)
+
+
+def test_the_one_stamp_conversion_round_trips_and_takes_arrays():
+    from furuta_ros.core.contract import ns_from_stamp, ns_of, sec_nanosec
+
+    class Stamp:
+        sec, nanosec = 1_797_760_347, 234_564_604
+
+    ns = ns_from_stamp(Stamp)
+    assert ns == 1_797_760_347_234_564_604 and sec_nanosec(ns) == (Stamp.sec, Stamp.nanosec)
+    assert sec_nanosec(0) == (0, 0) and sec_nanosec(999_999_999) == (0, 999_999_999)
+    sec = np.array([0, 1, 2**31 - 1], dtype=np.int64)
+    nanosec = np.array([5, 0, 999_999_999], dtype=np.int64)
+    assert list(ns_of(sec, nanosec)) == [5, 10**9, (2**31 - 1) * 10**9 + 999_999_999]
+
+
+def test_no_module_converts_a_stamp_by_hand():
+    """The nanoseconds of a ROS time are computed in core.contract only (ns_of, sec_nanosec)."""
+    from furuta_ros.core import contract
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    found = []
+    for directory, _, files in os.walk(os.path.join(root, 'furuta_ros')):
+        for name in files:
+            path = os.path.join(directory, name)
+            if not name.endswith('.py') or path == contract.__file__:
+                continue
+            for number, line in enumerate(open(path), 1):
+                code = line.split('#')[0]
+                if '1_000_000_000' in code or '10 ** 9' in code or '.sec *' in code:
+                    found.append(f'{os.path.relpath(path, root)}:{number}: {line.strip()}')
+    assert found == []

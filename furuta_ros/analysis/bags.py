@@ -17,7 +17,7 @@ import numpy as np
 from ..bag.cdr import decode_joint_states
 from ..bag.reader import BagError, BagReader
 from ..core.contract import ARM_JOINT, InvalidMessage, PENDULUM_JOINT, state_from_joint_state
-from ..core.contract import STATE_TOPIC, TOPIC_TYPES
+from ..core.contract import ns_from_stamp, STATE_TOPIC, TOPIC_TYPES
 from ..core.metrics import run_outcome
 
 STATE_TYPE = TOPIC_TYPES[STATE_TOPIC]
@@ -65,7 +65,7 @@ def _decode_each(bag, payloads):
         except InvalidMessage as error:
             raise BagError(f'{bag}: a {STATE_TOPIC} message breaks the contract: '
                            f'{error}') from None
-        stamps.append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
+        stamps.append(ns_from_stamp(msg.header.stamp))
         effort = list(msg.effort)
         applied.append(effort[:2] if len(effort) >= 2 else [0.0, 0.0])
     return np.array(stamps, dtype=np.int64), np.array(states), np.array(applied, dtype=float)

@@ -15,6 +15,8 @@ import struct
 
 import numpy as np
 
+from ..core.contract import ns_of
+
 _ENCAPSULATION = 4
 
 
@@ -92,4 +94,4 @@ def decode_joint_states(payloads):
     nanosec = raw[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64)
     columns = [raw[:, o:o + 8 * n].copy().view('<f8').reshape(len(payloads), n)
                for o, n in layout['arrays']]
-    return (sec * 1_000_000_000 + nanosec, layout['names'], *columns)
+    return (ns_of(sec, nanosec), layout['names'], *columns)

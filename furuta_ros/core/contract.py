@@ -71,6 +71,24 @@ RECORDED_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, DISTURBANCE_TOPIC, INTERNALS_TOPI
                    DIAGNOSTICS_TOPIC, CLOCK_TOPIC)
 
 
+NS_PER_S = 1_000_000_000
+
+
+def ns_of(sec: int, nanosec: int) -> int:
+    """Return the integer nanoseconds of a ROS time's (sec, nanosec)."""
+    return sec * NS_PER_S + nanosec
+
+
+def ns_from_stamp(stamp) -> int:
+    """Return the integer nanoseconds of a builtin_interfaces/Time (anything with sec, nanosec)."""
+    return ns_of(stamp.sec, stamp.nanosec)
+
+
+def sec_nanosec(ns: int) -> tuple:
+    """Return (sec, nanosec) of integer nanoseconds, as builtin_interfaces/Time holds them."""
+    return divmod(ns, NS_PER_S)
+
+
 class InvalidMessage(ValueError):
     """A message breaks the topic contract."""
 

@@ -19,8 +19,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import qos
-from .plant_simulator import stamp_from_ns
 from .runtime import declare, parameter_values, PlantTimeOrigin, reject_undeclared, run_node
+from .runtime import stamp_from_ns
 from ..core.contract import JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD
 from ..core.disturbance import MAX_TIME_S

@@ -49,10 +49,10 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
-from .plant_simulator import ns_from_stamp, PEER_CHECK_S
+from .plant_simulator import PEER_CHECK_S
 from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
 from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, InvalidMessage, JOINT_NAMES
-from ..core.contract import REFERENCE_TOPIC, state_from_joint_state, STATE_TOPIC
+from ..core.contract import ns_from_stamp, REFERENCE_TOPIC, state_from_joint_state, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD, spec_value, SWINGUP_SPECS, TORQUE_LIMIT_MAX_NM
 from ..core.controllers import (
     CONTROLLER_TYPES, make_controller, make_swingup, PARAMETER_PREFIX, PARAMETER_SPECS)

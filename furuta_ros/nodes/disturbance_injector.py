@@ -18,8 +18,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import qos
-from .plant_simulator import stamp_from_ns
 from .runtime import declare, parameter_values, PlantTimeOrigin, reject_undeclared, run_node
+from .runtime import stamp_from_ns
 from ..core import disturbance
 from ..core.contract import DISTURBANCE_TOPIC, JOINT_NAMES, STATE_TOPIC
 from ..core.params import require_float

@@ -39,7 +39,8 @@ from . import qos
 from .peers import SolePublisher
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
 from .runtime import ThrottledWarnings
-from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, JOINT_NAMES, STATE_TOPIC
+from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, JOINT_NAMES, sec_nanosec
+from ..core.contract import STATE_TOPIC
 from ..core.motor import MotorParams
 from ..core.params import load_parameters, ParameterError, require_float, require_int
 from ..core.params import require_pair
@@ -253,7 +254,7 @@ class HardwareDriver(LifecycleNode):
         stamp_ns = max(stamp_ns, self._last_stamp_ns + 1)  # strictly newer, whatever the clock
         self._last_stamp_ns = stamp_ns
         msg = self._message
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec_nanosec(stamp_ns)
         msg.position = [q0, q1]
         msg.velocity = [dq0, dq1]
         msg.effort = [applied, 0.0]

@@ -37,7 +37,6 @@ supply, and the arm gets what they give (core.motor, as ``Scenario.motor_files``
 import math
 import time
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -49,10 +48,11 @@ from std_srvs.srv import Trigger
 from . import qos
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
-from .runtime import running, spin_until, ThrottledWarnings, wait_for_acks
+from .runtime import running, spin_until, stamp_from_ns, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
 from ..core.contract import CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, DISTURBANCE_TOPIC
-from ..core.contract import InvalidMessage, JOINT_NAMES, joint_torques, STATE_TOPIC, wrap_angle
+from ..core.contract import InvalidMessage, JOINT_NAMES, joint_torques, ns_from_stamp
+from ..core.contract import STATE_TOPIC, wrap_angle
 from ..core.controllers import ARM_ANGLE_MAX_RAD, TORQUE_LIMIT_MAX_NM
 from ..core.motor import MotorParams
 from ..core.params import load_parameters, require_choice, require_float
@@ -64,16 +64,6 @@ from ..core.timing import LatencyHistogram, LoopStats
 MODES = ('realtime', 'lockstep')
 READERS_STEADY_S = 0.3  # the graph's readers must all be matched and unchanged this long
 PEER_CHECK_S = 0.5  # how often the graph is asked for a second publisher (200 us a lookup)
-
-
-def stamp_from_ns(ns):
-    """Return a builtin_interfaces/Time for integer nanoseconds."""
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def ns_from_stamp(stamp):
-    """Return integer nanoseconds of a builtin_interfaces/Time."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class PlantSimulator(Node):

@@ -32,7 +32,7 @@ from . import qos
 from .runtime import declare, parameter_values, reject_undeclared, run_node, running
 from ..bag import layout
 from ..bag.writer import QueuedBagWriter
-from ..core.contract import CLOCK_TOPIC, RECORDED_TOPICS, TOPIC_TYPES
+from ..core.contract import CLOCK_TOPIC, ns_of, RECORDED_TOPICS, sec_nanosec, TOPIC_TYPES
 from ..core.params import ParameterError, require_float, require_int
 
 CONTRACT_TYPES = {name: TOPIC_TYPES[name] for name in RECORDED_TOPICS}
@@ -57,7 +57,8 @@ def bag_qos(profile):
         ns = value.nanoseconds
         if ns >= 2 ** 63 - 1:
             return None  # infinite: rosbag2 writes RMW_DURATION_INFINITE
-        return {'sec': ns // 10 ** 9, 'nsec': ns % 10 ** 9}
+        sec, nsec = sec_nanosec(ns)
+        return {'sec': sec, 'nsec': nsec}
     return layout.qos_profile(
         history=profile.history.name.lower(), depth=profile.depth,
         reliability=profile.reliability.name.lower(),
@@ -295,7 +296,7 @@ class Recorder(Node):
             for data, info in taken[-1][2]:
                 # rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec.
                 sec, nanosec = _CLOCK.unpack_from(data, 4)
-                self._clock_history.append((_received_ns(info), sec * 1_000_000_000 + nanosec))
+                self._clock_history.append((_received_ns(info), ns_of(sec, nanosec)))
         count = 0
         for topic, type_name, messages in taken:
             count += len(messages)

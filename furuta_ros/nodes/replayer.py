@@ -19,10 +19,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from . import qos
-from .plant_simulator import stamp_from_ns
 from .recorder import message_class
 from .runtime import declare, parameter_values, reject_undeclared, run_node, running
-from .runtime import wait_for_acks
+from .runtime import stamp_from_ns, wait_for_acks
 from ..bag.reader import BagReader
 from ..core.contract import CLOCK_TOPIC
 from ..core.params import ParameterError, require_float

@@ -15,6 +15,7 @@ import sys
 import threading
 import time
 
+from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError, RMWError
@@ -26,7 +27,8 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..core.contract import InvalidMessage, torque_from_command, torque_from_serialized_command
+from ..core.contract import InvalidMessage, ns_from_stamp, sec_nanosec, torque_from_command
+from ..core.contract import torque_from_serialized_command
 from ..core.params import ParameterError, read_yaml
 
 EXECUTORS = ('events', 'single')
@@ -215,6 +217,12 @@ def wait_for_acks(node, publishers, timeout_s=10.0):
     return acked
 
 
+def stamp_from_ns(ns):
+    """Return a builtin_interfaces/Time for integer nanoseconds."""
+    sec, nanosec = sec_nanosec(ns)
+    return Time(sec=sec, nanosec=nanosec)
+
+
 class PlantTimeOrigin:
     """
     The plant's time origin, for a node that times events from it (injector, arm reference).
@@ -235,9 +243,8 @@ class PlantTimeOrigin:
     def _on_state(self, msg):
         if self.ns is not None:
             return
-        stamp = msg.header.stamp
         sim_time = self.node.get_parameter('use_sim_time').value
-        self.ns = 0 if sim_time else stamp.sec * 1_000_000_000 + stamp.nanosec
+        self.ns = 0 if sim_time else ns_from_stamp(msg.header.stamp)
         self.node.get_logger().info(f'plant time origin: {self.ns * 1e-9:.6f} s')
         # One sample was all this node needed: stop receiving 1 kHz.
         self.node.destroy_subscription(self._peek)

@@ -22,8 +22,8 @@ import time
 import numpy as np
 
 from .compose import NodeSpec, PLANTS
-from ..core.contract import COMMAND_TOPIC, DISTURBANCE_TOPIC, JOINT_NAMES, RECORDED_TOPICS
-from ..core.contract import STATE_TOPIC
+from ..core.contract import COMMAND_TOPIC, DISTURBANCE_TOPIC, JOINT_NAMES, ns_from_stamp
+from ..core.contract import RECORDED_TOPICS, STATE_TOPIC
 from ..core.metrics import FALL_LIMIT_RAD
 
 __all__ = ['DomainLease', 'graph_environment', 'NodeSpec', 'Process', 'run_graph']
@@ -227,7 +227,7 @@ class _Collector:
                    *efforts)
         except (ValueError, IndexError):
             return  # not the contract's: the controller rejects it, and so does this record
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = ns_from_stamp(msg.header.stamp)
         if self.states.append(row):
             self.stamps.append(stamp)
         elif self.late_fall_ns is None and abs(row[1]) > FALL_LIMIT_RAD:
