@@ -11,13 +11,14 @@ import io
 import math
 
 from furuta_ros.analysis import qube as study
-from furuta_ros.core import courseware
 from furuta_ros.core.motor import MotorParams
 from furuta_ros.core.params import load_parameters
 from furuta_ros.core.plant import dynamics, PlantParams, surface_zero_dynamics
 from furuta_ros.core.simulate import Scenario, simulate
 import numpy as np
 import pytest
+
+from . import courseware
 
 # Quanser's published values (qube2_rotpen_param.m), in the courseware's names.
 RM, KT, KM = 8.4, 0.042, 0.042
