@@ -46,6 +46,8 @@ def test_colcon_installs_what_ros2_run_and_ros2_launch_need(install):
     assert (share / 'launch' / 'hardware.launch.py').is_file()
     for name in ('controller.yaml', 'plant_pendulum_length.yaml', 'scenario_nominal.yaml'):
         assert (share / 'config' / name).is_file()
+    site = next((install / 'lib').glob('python3*/site-packages'))
+    assert (site / 'furuta_ros' / 'py.typed').is_file()  # PEP 561: the hints are the API's
 
 
 def _installed_env(install):

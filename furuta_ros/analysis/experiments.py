@@ -12,6 +12,7 @@ import os
 import shutil
 import sys
 import time
+from typing import Optional
 
 import numpy as np
 
@@ -60,7 +61,7 @@ class RunSpec:
     scenario: Scenario
     reading: str
     controller: str
-    hidden_neurons: int = None
+    hidden_neurons: Optional[int] = None
     init: str = 'zero'
     friction: bool = False
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import heapq
 import os
 import struct
+from typing import Iterable, Iterator, List, Optional
 import zlib
 
 from mcap.exceptions import McapError
@@ -181,7 +182,7 @@ class BagReader:
     bag come file after file, in the order rosbag2 wrote them.
     """
 
-    def __init__(self, bag, skip_damaged=False):
+    def __init__(self, bag: str, skip_damaged: bool = False):
         paths = mcap_paths(bag)
         self.path = paths[0] if len(paths) == 1 else bag
         yaml_path = os.path.join(bag, 'metadata.yaml')
@@ -233,7 +234,8 @@ class BagReader:
             channels.update(file.summary.channels)
         return channels
 
-    def messages(self, topics=None, log_time_order=True):
+    def messages(self, topics: Optional[Iterable[str]] = None,
+                 log_time_order: bool = True) -> Iterator[BagMessage]:
         """Yield BagMessages (in log-time order, or file order), optionally only of topics."""
         if topics:
             missing = sorted(set(topics) - set(self.topics))
@@ -248,7 +250,7 @@ class BagReader:
             for stream in streams:
                 yield from stream
 
-    def payloads(self, topic):
+    def payloads(self, topic: str) -> List[bytes]:
         """Return the serialized messages of one topic, file after file, as a list of bytes."""
         self._require(topic)
         out = []
@@ -257,7 +259,7 @@ class BagReader:
                 out.extend(file.payloads(topic))
         return out
 
-    def payload_matrix(self, topic):
+    def payload_matrix(self, topic: str) -> Optional[np.ndarray]:
         """Return one topic's messages as an (N, size) uint8 array over every file, or None."""
         self._require(topic)
         blocks = [f.payload_matrix(topic) for f in self.files if topic in f.topics]

@@ -9,6 +9,7 @@ import os
 import queue
 import threading
 import time
+from typing import Optional
 
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -31,8 +32,9 @@ class BagWriter:
         current file's first, as ``--max-bag-duration`` does (0: never).
     """
 
-    def __init__(self, bag_dir, chunk_size=CHUNK_SIZE, file_name=None, custom_data=None,
-                 max_file_bytes=0, max_file_duration_ns=0):
+    def __init__(self, bag_dir: str, chunk_size: int = CHUNK_SIZE,
+                 file_name: Optional[str] = None, custom_data: Optional[dict] = None,
+                 max_file_bytes: int = 0, max_file_duration_ns: int = 0):
         if os.path.exists(bag_dir):
             raise FileExistsError(f'bag {bag_dir} exists already')
         os.makedirs(bag_dir)
@@ -66,8 +68,8 @@ class BagWriter:
         for topic, record in self._topic_records.items():  # every file has every channel
             self._register(topic, *record)
 
-    def add_topic(self, topic, type_name, qos_profiles=(), type_hash='', definition=None,
-                  qos_text=None):
+    def add_topic(self, topic: str, type_name: str, qos_profiles=(), type_hash: str = '',
+                  definition: Optional[str] = None, qos_text: Optional[str] = None) -> None:
         """
         Register a topic (a channel, and its type's schema once); idempotent per topic.
 
@@ -94,7 +96,8 @@ class BagWriter:
             {'offered_qos_profiles': qos, 'topic_type_hash': type_hash})
         return self._channels[topic]
 
-    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+    def write(self, topic: str, data: bytes, log_time_ns: int,
+              publish_time_ns: Optional[int] = None) -> None:
         """Write one serialized message; log time = receive time (rosbag2's recv_timestamp)."""
         self._add(topic, bytes(data), log_time_ns, publish_time_ns)
 

@@ -10,6 +10,7 @@ shl, Moreno and Sicard; ``batched`` gives the batched form of a single-run contr
 """
 
 from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 
@@ -301,11 +302,11 @@ class BatchConditions:
         run (torque 0: none), timed in integer nanoseconds as the single-run schedule is.
     """
 
-    delays: np.ndarray = None
+    delays: Optional[np.ndarray] = None
     noise_std: tuple = (0.0, 0.0, 0.0, 0.0)
     noise_seed: int = 0
-    pulse_start_s: np.ndarray = None
-    pulse_torque_nm: np.ndarray = None
+    pulse_start_s: Optional[np.ndarray] = None
+    pulse_torque_nm: Optional[np.ndarray] = None
     pulse_duration_s: float = 0.1
 
 

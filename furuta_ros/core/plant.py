@@ -18,6 +18,7 @@ the tests that show the difference.
 
 from dataclasses import dataclass, field, replace
 import math
+from typing import Optional
 
 import numpy as np
 
@@ -101,7 +102,7 @@ class PlantParams:
     pendulum_com_m: float
     pendulum_inertia_kgm2: float
     gravity_mps2: float = 9.81
-    friction: FrictionParams = None
+    friction: Optional[FrictionParams] = None
     # Lumped constants of M, C, G: (a, b, c, d, e), see :meth:`constants`.
     k: tuple = field(init=False, repr=False, compare=False)
 

@@ -9,11 +9,13 @@ Samples k = 0 .. N are recorded (N = duration * rate), so the run ends with t = 
 
 from dataclasses import dataclass, field
 import math
+from typing import Optional
 
 import numpy as np
 
 from . import disturbance
 from .contract import JOINT_NAMES
+from .controllers.base import Controller
 from .metrics import FALL_LIMIT_RAD
 from .motor import MotorParams
 from .plant import DEFAULT_PLANT_FILE, PlantParams, rk4_step
@@ -174,8 +176,8 @@ class SimResult:
     disturbance: np.ndarray
     signals: dict = field(default_factory=dict)
     fell: bool = False
-    fall_time_s: float = None
-    q0_d: np.ndarray = None  # the arm reference at each sample (zeros without one)
+    fall_time_s: Optional[float] = None
+    q0_d: Optional[np.ndarray] = None  # the arm reference at each sample (zeros without one)
 
     @property
     def q0(self):
@@ -193,7 +195,8 @@ class SimResult:
         return -self.state[:, 1]
 
 
-def simulate(plant, controller, scenario, measurement_noise=None):
+def simulate(plant: PlantParams, controller: Controller, scenario: Scenario,
+             measurement_noise=None) -> SimResult:
     """
     Run ``controller`` against ``plant`` (PlantParams) for ``scenario``; return a SimResult.
 

@@ -33,6 +33,7 @@ import queue
 import signal
 import threading
 import time
+from typing import Optional
 
 from . import protocol
 from .link import DeviceClient, LinkError, SerialLink
@@ -63,7 +64,7 @@ class ExchangeSettings:
     cpu_affinity: int = -1
     limits: DriverLimits = field(default_factory=DriverLimits)
     motor: MotorParams = field(default_factory=MotorParams)
-    self_test: SelfTestSettings = None  # None: no self-test at configure
+    self_test: Optional[SelfTestSettings] = None  # None: no self-test at configure
 
 
 class ExchangeLoop:

@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Optional
 
 import numpy as np
 
@@ -140,7 +141,7 @@ class GraphResult:
     interrupted: bool = False
     states_seen: int = 0  # all the states that arrived, kept or not (KEPT_SAMPLES)
     commands_seen: int = 0
-    late_fall_ns: int = None  # the stamp of a fall after the kept states, if any
+    late_fall_ns: Optional[int] = None  # the stamp of a fall after the kept states, if any
 
     @property
     def t(self):

@@ -13,6 +13,7 @@ import os
 import re
 import signal
 import sys
+from typing import Optional
 
 import numpy as np
 
@@ -42,7 +43,7 @@ class RunOutcome:
     fall_time_s: float
     metrics: dict
     exit_codes: dict
-    plant_summary: dict = None
+    plant_summary: Optional[dict] = None
     graph: object = None
 
     def row(self):

@@ -70,7 +70,7 @@ class Controller:
         dt = t_s - last
         return dt if 0.0 < dt < 10.0 * self.dt_s else self.dt_s
 
-    def step(self, t_s, q0, q1, dq0, dq1):
+    def step(self, t_s: float, q0: float, q1: float, dq0: float, dq1: float) -> float:
         """Return the saturated arm torque in N*m for the measurement at ``t_s``."""
         torque = self.torque_scale * self._compute(self._period(t_s), q0, q1, dq0, dq1)
         if not (math.isfinite(torque) and all(map(math.isfinite, self.signals))):
