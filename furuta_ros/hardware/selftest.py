@@ -25,13 +25,12 @@ import math
 import time
 
 from . import protocol
-from .safety import state_from_answer
+from .emulator import MOTOR_COUNTS
+from .safety import HANGING_RATE_RADPS, state_from_answer
 
-# One count of the arm's encoder (400 per turn, furuta_ros.hardware.emulator.MOTOR_COUNTS):
-# less than two of them is no motion.
-ARM_MOVED_RAD = 2.0 * 2.0 * math.pi / 400
+# Less than two counts of the robot's arm encoder is no motion.
+ARM_MOVED_RAD = 2.0 * 2.0 * math.pi / MOTOR_COUNTS
 PENDULUM_SWUNG_RAD = math.radians(0.5)
-STILL_RADPS = 0.5  # hanging still, as the torque gate has it (safety.HANGING_RATE_RADPS)
 
 
 @dataclass(frozen=True)
@@ -104,7 +103,7 @@ def _check_hanging(samples, settings):
         raise SelfTestError(f'self-test: the pendulum reads {off:.1f} deg from hanging (more '
                             f'than {settings.hanging_deg:g}): let it hang still before '
                             'configure, or check pendulum_offset_rad')
-    if abs(dq1) > STILL_RADPS:
+    if abs(dq1) > HANGING_RATE_RADPS:
         raise SelfTestError(f'self-test: the pendulum swings at {dq1:.2f} rad/s: let it hang '
                             'still before configure')
 
