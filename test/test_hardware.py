@@ -18,7 +18,8 @@ from furuta_ros.core.simulate import Scenario, simulate
 from furuta_ros.hardware import protocol
 from furuta_ros.hardware.emulator import (DeviceClock, FirmwareEmulator, MOTOR_COUNTS,
                                           PENDULUM_COUNTS, quantise, VelocityFilter)
-from furuta_ros.hardware.exchange import ExchangeLoop, ExchangeSettings
+from furuta_ros.hardware.exchange import AnswerEstimator, ExchangeLoop, ExchangeSettings
+from furuta_ros.hardware.exchange import make_observer
 from furuta_ros.hardware.link import DeviceClient, LinkError, open_pty, SerialLink
 from furuta_ros.hardware.safety import DriverLimits, SafetySupervisor, state_from_answer
 from furuta_ros.hardware.scheduling import set_cpu_affinity, set_realtime_priority
@@ -550,7 +551,7 @@ def test_device_angles_map_to_the_contract():
 
 def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.02,
               plant=PLANT, motor=None, start_deg=30.0, overrides=None,
-              files=('controller.yaml',), swing_overrides=None):
+              files=('controller.yaml',), swing_overrides=None, velocity_estimate='observer'):
     """
     Emulated firmware + the driver's conversions and limits + a controller, at 1 kHz.
 
@@ -578,17 +579,23 @@ def run_chain(controller_type, seconds, extra_delay=0, stall_every=0, stall_s=0.
         values = load_parameters(files, 'controller')
         values.update({f'swingup.{name}': v for name, v in swing_overrides.items()})
         controller = make_swingup(controller, values, plant)
+    estimator = AnswerEstimator(make_observer(ExchangeSettings(
+        port='', motor=motor, plant=plant if velocity_estimate == 'observer' else None)))
+    if velocity_estimate == 'true':  # what no driver has: the emulated pendulum's own state
+        estimator.state = lambda measured, answer, duty: device.state
     pending = [0.0] * extra_delay
-    peak = applied = 0.0
+    peak = applied = duty = 0.0
     t = 0.0
     for k in range(1, int(round(seconds * 1000)) + 1):
         t += 1e-3 + (stall_s if stall_every and k % stall_every == 0 else 0.0)
-        state = state_from_answer(answer, limits)
+        state = estimator.state(state_from_answer(answer, limits), answer, duty)
         supervisor.observe(state, t, applied)
         pending.append(controller.step(t, *state))
         wanted = supervisor.torque(pending.pop(0), 0.0, state[0])
         duty, applied = motor.duty_for(wanted, state[2])
-        answer = device.handle(protocol.Command(protocol.STEP, *protocol.duty_of(duty)), t)
+        sent = protocol.duty_of(duty)
+        duty = protocol.fraction_of(*sent)
+        answer = device.handle(protocol.Command(protocol.STEP, *sent), t)
         peak = max(peak, abs(applied))
     return supervisor, device, peak, controller
 
@@ -608,27 +615,34 @@ def test_the_chain_balances_through_quantised_filtered_encoders_and_the_motor(co
 
 def test_the_loop_delay_and_stalls_each_controller_tolerates():
     """
-    The dual ANN as printed loses the pendulum to a few ms of loop delay plus stalls.
+    With the firmware's velocities the dual ANN loses the pendulum to a few ms of delay.
 
-    Measured on the whole chain (quantised encoders, the firmware's velocity filter, the
-    motor), with the host standing still for 20 ms every 0.5 s while the motor keeps its duty
-    (what this VM does to every process, docs/hardware.md): the dual ANN balances with 1 and 2
-    periods of extra delay (0.16 and 0.06 deg off upright at 15 s), is still up with 3 (2.9
-    deg) and trips a fault (the arm winds up past 2 turns) with 4; LQR, with 4 periods and
-    50 ms stalls, is 5.6 deg off at 15 s. Through DDS on this machine the loop's delay is
-    1.1-1.3 ms at the median with a tail of 3-4 ms at p90 (``loop_delay_*`` on the driver's
-    /diagnostics).
+    Measured on the whole chain (quantised encoders, the motor, the paper's plant), with the
+    host standing still for 20 ms every 0.5 s while the motor keeps its duty (docs/hardware.md):
+    - the firmware's velocities: the dual ANN balances with 1 and 2 periods of extra delay, is
+      3.3 deg off upright at 15 s with 3 and trips a fault (the arm winds up past 2 turns) with
+      4; LQR with 4 periods and 50 ms stalls is 0.3 deg off;
+    - the driver's observer (its default): the dual ANN is within 0.02 deg at 15 s with 6
+      periods, and with 50 ms stalls.
+    Through DDS on this machine the loop's delay is 1.1-1.3 ms at the median with a tail of
+    3-4 ms at p90 (``loop_delay_*`` on the driver's /diagnostics).
     """
+    def run(controller_type, extra_delay, stall_s, velocity_estimate):
+        return run_chain(controller_type, 15.0, extra_delay, stall_every=500, stall_s=stall_s,
+                         velocity_estimate=velocity_estimate)[:2]
+
     for extra_delay in (1, 2):
-        supervisor, device, _, _ = run_chain('dual_ann', 15.0, extra_delay, stall_every=500,
-                                             stall_s=0.02)
+        supervisor, device = run('dual_ann', extra_delay, 0.02, 'firmware')
         assert not supervisor.tripped and upright(device)
-    supervisor, device, _, _ = run_chain('dual_ann', 15.0, 3, stall_every=500, stall_s=0.02)
+    supervisor, device = run('dual_ann', 3, 0.02, 'firmware')
     assert not supervisor.tripped and upright(device, 5.0) and not upright(device, 1.0)
-    supervisor, _, _, _ = run_chain('dual_ann', 15.0, 4, stall_every=500, stall_s=0.02)
+    supervisor, _ = run('dual_ann', 4, 0.02, 'firmware')
     assert 'revolution_limit' in supervisor.faults
-    supervisor, device, _, _ = run_chain('lqr', 15.0, 4, stall_every=500, stall_s=0.05)
-    assert not supervisor.tripped and upright(device, 10.0)
+    supervisor, device = run('lqr', 4, 0.05, 'firmware')
+    assert not supervisor.tripped and upright(device, 1.0)
+    for extra_delay, stall_s in ((6, 0.02), (1, 0.05)):
+        supervisor, device = run('dual_ann', extra_delay, stall_s, 'observer')
+        assert not supervisor.tripped and upright(device, 0.1)
 
 
 ROBOT_FILES = ('controller.yaml', 'controller_armandpl.yaml')
@@ -644,6 +658,8 @@ def test_the_robot_s_gains_are_the_derived_ones():
         'motor_armandpl.yaml').stall_torque_nm)
     assert values['dual_ann.arm_rate_weight'] == pytest.approx(derived['rho'], rel=1e-3)
     assert values['dual_ann.torque_scale'] == pytest.approx(derived['torque_scale'], rel=1e-3)
+    assert values['dual_ann.arm_lambda'] == pytest.approx(armandpl.dual_ann_arm_lambda(
+        robot, values['dual_ann.lambda'], values['dual_ann.arm_rate_weight']), rel=1e-3)
 
 
 @pytest.mark.parametrize('start_deg', [5.0, 14.9])
@@ -652,9 +668,9 @@ def test_the_robot_s_lqr_balances_the_emulated_robot_behind_its_winding(start_de
     The Armandpl/furuta robot's plant, 24 V motor with its 30 ms winding, encoders, firmware.
 
     Released inside the torque gate's window, up to its edge: LQR with r from the paper's
-    torque margin over gravity (analysis.armandpl.lqr_r_weight, 28.8) holds it, with the
-    file's 0.5 N m limit and without; Bryson's rule with the stall torque (r = 0.05) needs
-    the limit: without it, the arm winds past 2 turns.
+    torque margin over gravity (analysis.armandpl.lqr_r_weight, 28.8) holds it within 1 deg,
+    with the file's 0.5 N m limit and without; Bryson's rule with the stall torque (r = 0.05)
+    spends the motor's whole 4 N m and leaves the pendulum ringing 1-3 deg about upright.
     """
     robot = PlantParams.load('plant_armandpl.yaml')
     motor = MotorParams.load('motor_armandpl.yaml')
@@ -663,31 +679,61 @@ def test_the_robot_s_lqr_balances_the_emulated_robot_behind_its_winding(start_de
             'lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg, files=ROBOT_FILES,
             overrides={} if limit is None else {'max_torque_nm': limit})
         assert not supervisor.tripped and upright(device, 1.0) and abs(device.state[0]) < 1.0
-    supervisor, _, _, _ = run_chain('lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg,
-                                    files=ROBOT_FILES,
-                                    overrides={'r_weight': 1.0 / motor.stall_torque_nm ** 2,
-                                               'max_torque_nm': math.inf})
-    assert 'revolution_limit' in supervisor.faults
+    supervisor, device, peak, _ = run_chain(
+        'lqr', 6.0, plant=robot, motor=motor, start_deg=start_deg, files=ROBOT_FILES,
+        overrides={'r_weight': 1.0 / motor.stall_torque_nm ** 2, 'max_torque_nm': math.inf})
+    assert not supervisor.tripped and upright(device, 5.0) and not upright(device, 1.0)
+    assert peak == pytest.approx(DriverLimits().max_torque_nm)
 
 
-def test_the_dual_ann_s_derived_gains_hold_the_robot_behind_an_ideal_torque_source_only():
+@pytest.mark.parametrize('start_deg', [5.0, 10.0])
+def test_the_dual_ann_s_derived_gains_hold_the_robot_through_the_driver_s_observer(start_deg):
     """
-    The QUBE-Servo 2's derivation on the robot's plant: held offline, lost on the chain.
+    The QUBE-Servo 2's derivation on the robot's plant, behind the robot's motor and encoders.
 
-    On the chain the law sees the firmware's arm rate (400 counts per turn through a 5 ms
-    filter, steps of 3 rad/s) and its torque reaches the arm through the motor's back-EMF
-    compensation at that rate and the 30 ms winding (docs/hardware.md, "Gains for the robot").
+    With the driver's observer (furuta_ros.core.observer) and the derived arm weight
+    (analysis.armandpl.dual_ann_arm_lambda) the law holds the emulated robot for 10 s, the arm
+    within 1.5 rad; with the firmware's arm rate (400 counts per turn through a 5 ms filter:
+    steps of 3 rad/s, each 0.8 N m through the back-EMF compensation) it falls, and without
+    the arm weight the arm drifts to the soft limit, where the torque stops (docs/hardware.md,
+    "Gains for the robot").
     """
     robot = PlantParams.load('plant_armandpl.yaml')
-    start = (0.0, math.radians(10.0), 0.0, 0.0)
+    motor = MotorParams.load('motor_armandpl.yaml')
+    start = (0.0, math.radians(start_deg), 0.0, 0.0)
     scenario = Scenario(name='robot', duration_s=6.0, initial_state=start,
                         plant_files=('plant_armandpl.yaml',))
     controller = load_controller('dual_ann', 1e-3, plant=robot, files=ROBOT_FILES)
     assert not simulate(robot, controller, scenario).fell
-    supervisor, device, _, _ = run_chain('dual_ann', 6.0, plant=robot,
-                                         motor=MotorParams.load('motor_armandpl.yaml'),
-                                         start_deg=10.0, files=ROBOT_FILES)
+
+    def run(**options):
+        return run_chain('dual_ann', 10.0, plant=robot, motor=motor, start_deg=start_deg,
+                         files=ROBOT_FILES, **options)[:3]
+
+    supervisor, device, peak = run()
+    assert not supervisor.tripped and upright(device, 3.0) and peak < 0.1
+    assert abs(device.state[0]) < 1.5
+    _, device, _ = run(velocity_estimate='firmware')
     assert not upright(device, 45.0)
+    _, device, _ = run(overrides={'arm_lambda': 0.0})
+    assert not upright(device, 45.0) and abs(device.state[0]) > 6.0
+
+
+def test_the_dual_ann_catches_the_robot_from_11_deg_not_from_12():
+    """
+    The dual ANN's catch on the emulated robot ends between 11 and 12 deg; its friction ends it.
+
+    With the observer it holds the robot from 11 deg, not from 12; without the arm's friction
+    (8e-3 N m Coulomb, a fifth of the law's 0.04 N m) it holds it from 14.9 deg even behind
+    the winding. The catch window for it is 10 deg (docs/hardware.md).
+    """
+    robot = PlantParams.load('plant_armandpl.yaml')
+    motor = MotorParams.load('motor_armandpl.yaml')
+    for start_deg, plant, holds in ((11.0, robot, True), (12.0, robot, False),
+                                    (14.9, robot.without_friction(), True)):
+        supervisor, device, _, _ = run_chain('dual_ann', 6.0, plant=plant, motor=motor,
+                                             start_deg=start_deg, files=ROBOT_FILES)
+        assert upright(device, 3.0) == holds, (start_deg, plant.friction)
 
 
 def test_the_robot_s_swingup_gains_are_the_derived_ones():

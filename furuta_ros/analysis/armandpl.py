@@ -29,6 +29,8 @@ import math
 
 import numpy as np
 
+from ..core.plant import surface_zero_dynamics
+
 GRAVITY_MPS2 = 9.81
 # robot.urdf, link "arm" (lines 30-33): mass, centre of mass, inertia about it (link axes).
 ARM_MASS_KG = 0.053299999999999979339
@@ -149,7 +151,8 @@ def lqr_r_weight(paper, robot, paper_torque_nm=2.0):
     amplitude e = m1 g l1. The same margin on the robot is u_max = 2 e_robot / e_paper
     (0.186 N m), so r = 1 / u_max^2 (28.8). Bryson's rule with the motor's 4.4 N m stall
     torque instead (r = 0.05), as the QUBE-Servo 2's stall torque was used, gives gains that
-    wind the arm past its revolution limit (test_hardware.py).
+    spend the whole 4 N m and leave the pendulum ringing 1-3 deg about upright
+    (test_hardware.py).
     """
     u_max = paper_torque_nm * robot.k[4] / paper.k[4]
     return 1.0 / u_max ** 2
@@ -195,3 +198,22 @@ def swingup_gains(paper, robot, motor, paper_k_energy=50.0, paper_max_arm_accele
     return {'k_energy': k_energy, 'max_arm_acceleration': max_arm_acceleration,
             'energy_margin': energy_margin, 'arm_kp': arm_rate ** 2, 'arm_kd': 2.0 * arm_rate,
             'arm_rate_servo': servo}
+
+
+def dual_ann_arm_lambda(robot, lam=10.0, rho=1.0):
+    """
+    Return lambda0, the arm's weight in the dual ANN's filtered error, for the robot.
+
+    On r = 0 the linearised plant leaves zero dynamics with the characteristic polynomial
+    (c - rho d) s^3 + (c lambda - d lambda0) s^2 + e rho s + e lambda0 (docs/model.md, "Arm
+    regulation"); by Routh-Hurwitz they are stable for 0 < lambda0 < rho lambda. lambda0 = 0
+    leaves a root at 0: the arm drifts, about 1 rad/s on the emulated robot, past its soft
+    limit in 6 s. The value returned is the one whose slowest root decays fastest, found on a
+    grid of 1e-4 of rho lambda: the arm comes back as fast as the pendulum's zero dynamics
+    allow.
+    """
+    def slowest_decay(lam0):
+        return -max(np.roots(surface_zero_dynamics(robot, lam, lam0, rho)).real)
+
+    grid = np.linspace(0.0, rho * lam, 10001)[1:-1]
+    return float(max(grid, key=slowest_decay))

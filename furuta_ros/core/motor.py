@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import math
 
 from .params import load_parameters, require_float, section
+from .plant import dynamics, rk4_step
 
 # The largest value of each motor parameter (docs/robustness.md): a bench supply, a winding, a
 # gearbox and motor constants far beyond any motor that turns a pendulum's arm.
@@ -95,14 +96,18 @@ class MotorParams:
 
 class Winding:
     """
-    The current of a motor's winding, ``L di/dt = V - R i - Ke r w``, stepped exactly.
+    The current of a motor's winding, ``L di/dt = V - R i - Ke r w``.
 
-    Over a step of ``h`` with V and w held, i relaxes to ``i_ss = (V - Ke r w) / R`` as
-    ``exp(-h R / L)``; :meth:`step` returns the step's mean torque ``r Kc mean(i)``, so a
-    plant integrated with that torque held over the step gets the winding's impulse exactly.
-    With L = 0 the torque is the steady state's (MotorParams.torque_at). Zero duty coasts: the
-    robot's DRV8871 bridge (upstream's robot/hardware/README.md, line 11) leaves the motor
-    open with both inputs low, so no current and no back-EMF braking.
+    :meth:`drive` integrates the current with the plant it turns, one RK4 over the state
+    (q0, q1, dq0, dq1, i): the back-EMF couples the two faster than a step. On the robot the
+    back-EMF alone would stop the arm in J R / (Kc Ke r^2) = 0.7 ms, and with the winding's
+    30 ms the arm and the current ring at sqrt(R / (L tau_m)) = 215 rad/s with a damping ratio
+    of 0.08 (docs/hardware.md); holding w over a step instead (:meth:`step`) would change
+    that resonance's damping several-fold at a 0.5 ms step. :meth:`step` is exact while the
+    arm is still (a hand holds it). With L = 0 the torque is the steady state's
+    (MotorParams.torque_at). Zero duty coasts: the robot's DRV8871 bridge (upstream's
+    robot/hardware/README.md, line 11) leaves the motor open with both inputs low, so no
+    current and no back-EMF braking.
     """
 
     def __init__(self, motor: MotorParams):
@@ -130,3 +135,45 @@ class Winding:
         mean = steady + (self.current_a - steady) * (1.0 - decay) / ratio
         self.current_a = steady + (self.current_a - steady) * decay
         return r * kc * mean
+
+    def drive(self, plant, state: tuple, duty_fraction: float, h_s: float) -> tuple:
+        """
+        Advance ``state`` of ``plant`` and the current together by ``h_s`` under a held duty.
+
+        :return: (the new state, the mean output torque over the step).
+        """
+        if duty_fraction == 0.0:
+            self.current_a = 0.0
+            return rk4_step(plant, state, 0.0, 0.0, h_s), 0.0
+        m = self.motor
+        r, kc = m.gear_ratio, m.torque_constant_nm_per_a
+        volts = duty_fraction * m.supply_v
+        ke_r, resistance, inductance = m.back_emf_constant_vs_per_rad * r, m.resistance_ohm, (
+            m.inductance_h)
+
+        def derivative(x, current):
+            if inductance <= 0.0:
+                current = (volts - ke_r * x[2]) / resistance
+                rate = 0.0
+            else:
+                rate = (volts - resistance * current - ke_r * x[2]) / inductance
+            torque = r * kc * current
+            return dynamics(0.0, x, (torque, 0.0), plant), rate, torque
+
+        x, i = state, self.current_a
+        ka, ia, ta = derivative(x, i)
+        kb, ib, tb = derivative(_moved(x, ka, 0.5 * h_s), i + 0.5 * h_s * ia)
+        kc_, ic, tc = derivative(_moved(x, kb, 0.5 * h_s), i + 0.5 * h_s * ib)
+        kd, id_, td = derivative(_moved(x, kc_, h_s), i + h_s * ic)
+        sixth = h_s / 6.0
+        new_state = tuple(v + sixth * (a + 2.0 * (b + c) + d)
+                          for v, a, b, c, d in zip(x, ka, kb, kc_, kd))
+        if inductance > 0.0:
+            self.current_a = i + sixth * (ia + 2.0 * (ib + ic) + id_)
+        else:
+            self.current_a = (volts - ke_r * new_state[2]) / resistance
+        return new_state, (ta + 2.0 * (tb + tc) + td) / 6.0
+
+
+def _moved(x, slope, h):
+    return tuple(v + h * dv for v, dv in zip(x, slope))

@@ -31,11 +31,11 @@ with ``inductance_h``, the winding's current).
 import math
 
 from . import protocol
+from .protocol import MOTOR_COUNTS, PENDULUM_COUNTS
 from ..core.motor import MotorParams, Winding
-from ..core.plant import rk4_step
 
-MOTOR_COUNTS = 400
-PENDULUM_COUNTS = 20480
+__all__ = ['DeviceClock', 'FirmwareEmulator', 'MOTOR_COUNTS', 'PENDULUM_COUNTS', 'quantise',
+           'VelocityFilter']
 VELOCITY_TAU_S = 0.005
 WATCHDOG_S = 0.5
 PENDULUM_ZEROS = ('hanging', 'reset')
@@ -181,9 +181,10 @@ class FirmwareEmulator:
                 self.watchdog_trips += 1
             if self._pid is not None:
                 duty = self._pid_duty()
-            self.torque_nm = self.winding.step(duty, self.state[2], h)
-            if not self.held:
-                self.state = rk4_step(self.plant, self.state, self.torque_nm, 0.0, h)
+            if self.held:
+                self.torque_nm = self.winding.step(duty, 0.0, h)
+            else:
+                self.state, self.torque_nm = self.winding.drive(self.plant, self.state, duty, h)
             self.time_s += h
             self._loop_pass(self.time_s)
 

@@ -41,6 +41,8 @@ from .safety import DriverLimits, SafetySupervisor, state_from_answer
 from .scheduling import set_cpu_affinity, set_realtime_priority
 from .selftest import run_self_test, SelfTestError, SelfTestSettings
 from ..core.motor import MotorParams
+from ..core.observer import ObserverNoise, StateObserver
+from ..core.plant import PlantParams
 from ..core.timing import LatencyHistogram, LoopStats
 
 LINK_COUNTERS = ('exchanges', 'timeouts', 'short_answers', 'bad_answers')
@@ -65,6 +67,50 @@ class ExchangeSettings:
     limits: DriverLimits = field(default_factory=DriverLimits)
     motor: MotorParams = field(default_factory=MotorParams)
     self_test: Optional[SelfTestSettings] = None  # None: no self-test at configure
+    # The velocities published: the firmware's (None) or the observer's on this model.
+    plant: Optional[PlantParams] = None
+    observer_noise: ObserverNoise = field(default_factory=ObserverNoise)
+
+
+def make_observer(settings: ExchangeSettings) -> Optional[StateObserver]:
+    """Return the state observer the settings ask for (furuta_ros.core.observer), or None."""
+    if settings.plant is None:
+        return None
+    counts = (protocol.MOTOR_COUNTS, protocol.PENDULUM_COUNTS)
+    return StateObserver(settings.plant, settings.motor, settings.period_s,
+                         [2.0 * math.pi / n for n in counts], settings.observer_noise)
+
+
+class AnswerEstimator:
+    """
+    The state to publish from each answer: measured angles, the observer's velocities if any.
+
+    The answer to a packet carries the state the device stored before that packet's duty took
+    effect (firmware.ino lines 128-134), so between one answer and the next the device applied
+    the first one's packet's duty, over the interval their stamps give.
+    """
+
+    def __init__(self, observer: Optional[StateObserver]):
+        self.observer = observer
+        self._last_stamp_us, self._last_duty = None, 0.0
+
+    def restart(self):
+        """Start the estimate again from the next answer."""
+        self._last_stamp_us = None
+        if self.observer is not None:
+            self.observer.reset()
+
+    def state(self, measured: tuple, answer: protocol.Answer, duty_sent: float) -> tuple:
+        """Return (q0, q1, dq0, dq1) for ``answer`` to the packet of duty ``duty_sent``."""
+        if self.observer is None:
+            return measured
+        elapsed_s = -1.0  # no previous answer: the observer starts again
+        if self._last_stamp_us is not None:
+            elapsed_s = ((answer.timestamp_us - self._last_stamp_us)
+                         % protocol.STAMP_WRAP) * 1e-6
+        estimate = self.observer.update(measured, self._last_duty, elapsed_s)
+        self._last_stamp_us, self._last_duty = answer.timestamp_us, duty_sent
+        return tuple(measured[:2]) + tuple(estimate[2:])
 
 
 class ExchangeLoop:
@@ -95,6 +141,7 @@ class ExchangeLoop:
         self._command, self._command_ns, self._command_basis = None, None, None
         self._measured_ns = {}  # state number -> monotonic ns of its answer (the last few)
         self._state = None
+        self.estimator = AnswerEstimator(make_observer(settings))
 
     # -- the loop --
     def run(self, inbox):
@@ -212,6 +259,7 @@ class ExchangeLoop:
                 raise LinkError(f'no answer to RESET within {self.settings.link_timeout_s:g} s:'
                                 f' {self.client.last_error}')
         self._settle_velocity_filter()
+        self._restart_observer()
 
     def _settle_velocity_filter(self):
         """
@@ -264,6 +312,7 @@ class ExchangeLoop:
         self.link = SerialLink(self.settings.port, self.settings.baud)
         self.client = DeviceClient(self.link, self.settings.answer_timeout_s)
         self._last_answer_s = time.monotonic()
+        self._restart_observer()
 
     def _close_port(self):
         if self.client is not None:
@@ -337,7 +386,8 @@ class ExchangeLoop:
             self._exchange_failed()
             return
         self._last_answer_s = measured_ns * 1e-9
-        state = state_from_answer(answer, self.settings.limits)
+        state = self.estimator.state(state_from_answer(answer, self.settings.limits), answer,
+                                     protocol.fraction_of(negative, duty_u16))
         self._state = state
         self.supervisor.observe(state, measured_ns * 1e-9, applied)
         if self.active:
@@ -346,7 +396,12 @@ class ExchangeLoop:
             self._measured_ns.pop(self.published - 64, None)
             self.send(('state', self.published, time.time_ns()) + state + (applied,))
 
+    def _restart_observer(self):
+        """Start the estimate again from the next answer (after a RESET or a lost answer)."""
+        self.estimator.restart()
+
     def _exchange_failed(self):
+        self._restart_observer()
         self.send(('warn', f'exchange failed: {self.client.last_error}'))
         silent_s = time.monotonic() - self._last_answer_s
         if silent_s >= self.settings.link_timeout_s:

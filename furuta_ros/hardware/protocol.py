@@ -29,6 +29,11 @@ ANSWER = struct.Struct('<ffffL?H')
 ANSWER_SIZE = ANSWER.size  # 23
 _STEP = struct.Struct('<?H')
 PLAUSIBLE_LIMIT = 1e5  # rad and rad/s: anything larger is bytes read out of step
+# The encoders' counts per revolution (furuta/robot.py lines 26-27: motor_encoder_cpr=400,
+# pendulum_encoder_cpr=5120 * 4).
+MOTOR_COUNTS = 400
+PENDULUM_COUNTS = 20480
+STAMP_WRAP = 1 << 32  # the answer's timestamp is a uint32 of microseconds
 _PID = struct.Struct('<ff')
 
 

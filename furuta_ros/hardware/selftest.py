@@ -25,7 +25,7 @@ import math
 import time
 
 from . import protocol
-from .emulator import MOTOR_COUNTS
+from .protocol import MOTOR_COUNTS
 from .safety import HANGING_RATE_RADPS, state_from_answer
 
 # Less than two counts of the robot's arm encoder is no motion.

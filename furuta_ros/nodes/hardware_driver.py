@@ -42,13 +42,17 @@ from .runtime import ThrottledWarnings
 from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, JOINT_NAMES, sec_nanosec
 from ..core.contract import STATE_TOPIC
 from ..core.motor import MotorParams
-from ..core.params import load_parameters, ParameterError, require_float, require_int
-from ..core.params import require_pair
+from ..core.observer import ObserverNoise
+from ..core.params import load_parameters, ParameterError, require_choice, require_float
+from ..core.params import require_int, require_pair
+from ..core.plant import PlantParams
 from ..hardware.exchange import ExchangeProcess, ExchangeSettings
 from ..hardware.safety import DriverLimits
 from ..hardware.selftest import SelfTestSettings
 
 MOTOR_FILE = 'motor_armandpl.yaml'
+PLANT_FILE = 'plant_armandpl.yaml'  # the observer's model
+VELOCITY_ESTIMATES = ('observer', 'firmware')
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -58,6 +62,18 @@ def _self_test_settings(values):
         duty=require_float(values, 'self_test_duty', 0.0, 0.5, inclusive=False),
         pulse_s=require_float(values, 'self_test_pulse_s', 0.005, 0.5))
     return pulse if values['self_test'] else None
+
+
+def _observer_settings(values):
+    """Return the observer's ExchangeSettings (its model and noise, checked either way)."""
+    plant = PlantParams.from_parameters(
+        {k: v for k, v in values.items() if k.startswith(('plant.', 'friction.'))})
+    noise = ObserverNoise(
+        torque_noise_nm=require_float(values, 'observer.torque_noise_nm', 0.0, 10.0,
+                                      inclusive=False),
+        voltage_noise_v=require_float(values, 'observer.voltage_noise_v', 0.0, 100.0))
+    observer = require_choice(values, 'velocity_estimate', VELOCITY_ESTIMATES) == 'observer'
+    return {'plant': plant if observer else None, 'observer_noise': noise}
 
 
 class HardwareDriver(LifecycleNode):
@@ -140,6 +156,14 @@ class HardwareDriver(LifecycleNode):
                 'safety limit, torque gate or angle convention (furuta_ros.hardware.safety)')
         for name, value in load_parameters([MOTOR_FILE], 'hardware_driver').items():
             add(name, value, f'motor parameter (default from {MOTOR_FILE})')
+        add('velocity_estimate', 'observer', 'the velocities published: observer (from the '
+                                             'angles, the duty and the plant.* model) or '
+                                             "firmware (the device's 5 ms filter)")
+        for name, value in load_parameters([PLANT_FILE], 'hardware_driver').items():
+            add(name, value, f"the observer's model (default from {PLANT_FILE})")
+        for name in ObserverNoise.__dataclass_fields__:
+            add(f'observer.{name}', getattr(ObserverNoise, name),
+                "the observer's process noise per period (furuta_ros.core.observer)")
         return names
 
     @staticmethod
@@ -161,7 +185,8 @@ class HardwareDriver(LifecycleNode):
             limits=DriverLimits.from_parameters(values),
             self_test=_self_test_settings(values),
             motor=MotorParams.from_parameters(
-                {k: v for k, v in values.items() if k.startswith('motor.')}))
+                {k: v for k, v in values.items() if k.startswith('motor.')}),
+            **_observer_settings(values))
 
     # -- lifecycle --
     def _on_change_state(self, request, response):
