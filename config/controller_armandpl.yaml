@@ -11,14 +11,14 @@ controller:
     lqr:
       # Bryson's rule with the paper's torque margin over gravity: u_max = 2 N m * e_robot /
       # e_paper = 0.186 N m (analysis/armandpl.py lqr_r_weight). The stall torque's r (0.05)
-      # spends the whole 4 N m and leaves the pendulum ringing 1-3 deg about upright.
+      # spends the driver's whole 4 N m on a catch this r makes with 0.5.
       r_weight: 28.84
     dual_ann:
       # The QUBE-Servo 2's derivation (analysis/qube.py derived_gains) on this plant, and the
       # arm's weight whose zero dynamics decay fastest (analysis/armandpl.py
       # dual_ann_arm_lambda: without it the arm drifts past its soft limit). Behind the
       # robot's motor they need the driver's observer (velocity_estimate: observer) and a
-      # release within 10 deg: the winding's 30 ms loses it from 14.9 (docs/hardware.md).
+      # release within 10 deg: the arm's friction loses it from 14.9 (docs/hardware.md).
       arm_rate_weight: 0.2313
       torque_scale: 0.00494
       arm_lambda: 0.2554

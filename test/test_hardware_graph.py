@@ -66,10 +66,12 @@ class Rig:
         self.controller = self.graph.start(
             'controller', ('controller.yaml',),
             **({'controller_type': controller_type} if controller_type else {}))
-        self.driver = self.graph.start('hardware_driver', ('hardware_driver.yaml',),
+        # The driver's observer models what the fake emulates: the paper's plant, no winding.
+        self.driver = self.graph.start('hardware_driver',
+                                       ('hardware_driver.yaml', DEFAULT_PLANT_FILE),
                                        port=self.port, autostart=autostart,
                                        stats_period_s=0.2,
-                                       **{'cpu_affinity': core,
+                                       **{'cpu_affinity': core, 'motor.inductance_h': 0.0,
                                           'catch_window_deg': 35.0, **driver_params})
 
     def driver_status(self):

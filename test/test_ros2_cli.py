@@ -346,6 +346,8 @@ def test_every_node_stops_cleanly_under_ros2_run(domain_env, commands, tmp_path,
     ('plant_simulator', ['-p', 'stats_period_s:=.inf'], 'stats_period_s'),
     ('controller', ['-p', 'dual_ann.kv:=0.0'], 'kv'),
     ('controller', ['-p', 'controller_type:=pid'], 'pid'),
+    ('hardware_driver', ['-p', 'velocity_estimate:=kalman'], 'velocity_estimate'),
+    ('hardware_driver', ['-p', 'observer.torque_noise_nm:=0.0'], 'torque_noise_nm'),
 ])
 def test_a_start_up_mistake_is_one_line_and_exit_2(workspace, tmp_path, node, args, says):
     files = {'RATE_INT': 'plant_simulator:\n  ros__parameters:\n    rate_hz: 1000\n',
@@ -395,14 +397,18 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
 
     Upstream's robot emulated (its plant, motor and winding, encoder directions), the
     pendulum held by hand 10 deg from upright, inside the torque gate's window; configure,
-    activate: the robot's gains (config/controller_armandpl.yaml, LQR) catch and hold it.
+    activate: the robot's gains (config/controller_armandpl.yaml, LQR) catch and hold it, on
+    the velocities of the driver's observer. The dual ANN (``controller_type:=dual_ann``,
+    released at 8 deg) catches it in 2 of 3 launches on this two-core machine, where the loop
+    runs at 740-920 Hz: it needs about 700 Hz (test_hardware.py), so it is not asserted here.
     """
     env, domain = domain_env
+    start_deg = 10.0
     port = tmp_path / 'ttyFURUTA'
     core = os.cpu_count() - 1
     setup = tmp_path / 'setup.yaml'  # the rig of test_hardware_graph.py: one core for both
     setup.write_text(f'fake_device:\n  ros__parameters:\n    cpu_affinity: {core}\n'
-                     f'    initial_positions_rad: [0.0, {math.radians(10.0)}]\n'
+                     f'    initial_positions_rad: [0.0, {math.radians(start_deg)}]\n'
                      '    hold_until_torque: true\n'
                      f'hardware_driver:\n  ros__parameters:\n    cpu_affinity: {core}\n')
     launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
@@ -423,13 +429,15 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
         peer.close()
     assert ros2(env, 'lifecycle', 'get', '/hardware_driver').stdout.startswith('active')
     errors = [math.degrees(abs(math.remainder(m.position[1], 2 * math.pi))) for m in truth]
-    assert len(errors) > 400 and errors[0] > 9.0, errors[:5]  # held at 10 deg until the push
+    assert len(errors) > 400 and errors[0] > start_deg - 1.0, errors[:5]  # held until the push
     caught = next((k for k, error in enumerate(errors) if error < 1.0), None)
     assert caught is not None, (errors[::20], launch.output()[-3000:])
     held = sorted(errors[caught + 200:])  # 2 s after the catch (100 Hz)
     assert len(held) > 300, len(held)
     print(f'caught {caught / 100:.2f} s after activate; then median '
           f'{held[len(held) // 2]:.2f} deg, max {held[-1]:.1f} deg')
+    # Measured: median 0.02-0.03 deg, 0.1-0.2 deg at most (with the firmware's velocities:
+    # 0.20 and 1.4).
     assert held[-1] < 15.0 and held[len(held) // 2] < 1.0, errors[::25]
     _reset_succeeds(env, '/controller/reset', '/hardware_driver/reset')
     log = _ctrl_c_ends_cleanly(launch)

@@ -151,8 +151,7 @@ def lqr_r_weight(paper, robot, paper_torque_nm=2.0):
     amplitude e = m1 g l1. The same margin on the robot is u_max = 2 e_robot / e_paper
     (0.186 N m), so r = 1 / u_max^2 (28.8). Bryson's rule with the motor's 4.4 N m stall
     torque instead (r = 0.05), as the QUBE-Servo 2's stall torque was used, gives gains that
-    spend the whole 4 N m and leave the pendulum ringing 1-3 deg about upright
-    (test_hardware.py).
+    spend the driver's whole 4 N m on a catch this r makes with 0.5 (test_hardware.py).
     """
     u_max = paper_torque_nm * robot.k[4] / paper.k[4]
     return 1.0 / u_max ** 2

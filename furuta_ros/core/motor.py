@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import math
 
 from .params import load_parameters, require_float, section
-from .plant import dynamics, rk4_step
+from .plant import accelerations_sc, friction_torques, rk4_step
 
 # The largest value of each motor parameter (docs/robustness.md): a bench supply, a winding, a
 # gearbox and motor constants far beyond any motor that turns a pendulum's arm.
@@ -140,40 +140,49 @@ class Winding:
         """
         Advance ``state`` of ``plant`` and the current together by ``h_s`` under a held duty.
 
+        One RK4 step of the 5-state system, written out on floats as plant.rk4_step is (the
+        fake device runs it 2000 times a second, the driver's observer 4000).
+
         :return: (the new state, the mean output torque over the step).
         """
         if duty_fraction == 0.0:
             self.current_a = 0.0
             return rk4_step(plant, state, 0.0, 0.0, h_s), 0.0
         m = self.motor
-        r, kc = m.gear_ratio, m.torque_constant_nm_per_a
+        gain = m.gear_ratio * m.torque_constant_nm_per_a
         volts = duty_fraction * m.supply_v
-        ke_r, resistance, inductance = m.back_emf_constant_vs_per_rad * r, m.resistance_ohm, (
-            m.inductance_h)
+        ke_r = m.back_emf_constant_vs_per_rad * m.gear_ratio
+        resistance, inductance = m.resistance_ohm, m.inductance_h
+        k, friction = plant.k, plant.friction
+        sin, cos = math.sin, math.cos
 
-        def derivative(x, current):
-            if inductance <= 0.0:
-                current = (volts - ke_r * x[2]) / resistance
-                rate = 0.0
+        def slope(q1, v0, v1, current):
+            if inductance > 0.0:
+                di = (volts - resistance * current - ke_r * v0) / inductance
             else:
-                rate = (volts - resistance * current - ke_r * x[2]) / inductance
-            torque = r * kc * current
-            return dynamics(0.0, x, (torque, 0.0), plant), rate, torque
+                current, di = (volts - ke_r * v0) / resistance, 0.0
+            torque = gain * current
+            f0, f1 = friction_torques(friction, v0, v1)
+            a0, a1 = accelerations_sc(k, sin(q1), cos(q1), v0, v1, torque + f0, f1)
+            return a0, a1, di, torque
 
-        x, i = state, self.current_a
-        ka, ia, ta = derivative(x, i)
-        kb, ib, tb = derivative(_moved(x, ka, 0.5 * h_s), i + 0.5 * h_s * ia)
-        kc_, ic, tc = derivative(_moved(x, kb, 0.5 * h_s), i + 0.5 * h_s * ib)
-        kd, id_, td = derivative(_moved(x, kc_, h_s), i + h_s * ic)
+        q0, q1, v0, v1 = state
+        i = self.current_a
+        a0, a1, ia, ta = slope(q1, v0, v1, i)
+        half = 0.5 * h_s
+        v0b, v1b = v0 + half * a0, v1 + half * a1
+        b0, b1, ib, tb = slope(q1 + half * v1, v0b, v1b, i + half * ia)
+        v0c, v1c = v0 + half * b0, v1 + half * b1
+        c0, c1, ic, tc = slope(q1 + half * v1b, v0c, v1c, i + half * ib)
+        v0d, v1d = v0 + h_s * c0, v1 + h_s * c1
+        d0, d1, id_, td = slope(q1 + h_s * v1c, v0d, v1d, i + h_s * ic)
         sixth = h_s / 6.0
-        new_state = tuple(v + sixth * (a + 2.0 * (b + c) + d)
-                          for v, a, b, c, d in zip(x, ka, kb, kc_, kd))
+        new_state = (q0 + sixth * (v0 + 2.0 * (v0b + v0c) + v0d),
+                     q1 + sixth * (v1 + 2.0 * (v1b + v1c) + v1d),
+                     v0 + sixth * (a0 + 2.0 * (b0 + c0) + d0),
+                     v1 + sixth * (a1 + 2.0 * (b1 + c1) + d1))
         if inductance > 0.0:
             self.current_a = i + sixth * (ia + 2.0 * (ib + ic) + id_)
         else:
             self.current_a = (volts - ke_r * new_state[2]) / resistance
         return new_state, (ta + 2.0 * (tb + tc) + td) / 6.0
-
-
-def _moved(x, slope, h):
-    return tuple(v + h * dv for v, dv in zip(x, slope))

@@ -13,14 +13,19 @@ torque at 10 deg. The observer estimates the velocities instead of differentiati
   (q0, q1, dq0, dq1, i), or (q0, q1, dq0, dq1) without inductance), the duty the device applied
   held over the interval, as :meth:`Winding.drive` integrates it;
 - it corrects with the measured angles by a fixed gain: the steady-state Kalman gain of the
-  model linearised upright, with the encoders' quantisation as measurement noise (a count's
-  width squared over 12) and, as process noise, a torque on the arm of ``torque_noise_nm`` per
-  period (default: the arm's Coulomb friction, 8e-3 N m, whose upstream values disagree: 8e-3
-  and 0.1 in furuta/robot.py lines 118-119) and a voltage of ``voltage_noise_v`` on the
-  winding;
+  model linearised about upright or hanging, the motor driven or coasting (four gains, the one
+  of the current half and duty used), with the encoders' quantisation as measurement noise (a
+  count's width squared over 12) and, as process noise per period: a torque on the arm of
+  ``torque_noise_nm`` (default: the arm's Coulomb friction, 8e-3 N m, whose upstream values
+  disagree: 8e-3 and 0.1 in furuta/robot.py lines 118-119), a voltage of ``voltage_noise_v``
+  on the winding, and a torque on the pendulum: the hand's that holds it ``held_deg`` from
+  upright, e sin(held_deg) (15 deg, the driver's default catch window: 6.65e-3 N m on the
+  robot; without it a held pendulum the model sees falling is explained by the arm, whose
+  rate estimate runs away; the driver also starts the observer again when its torque gate
+  opens, when the hand lets go);
 - the firmware's velocities are used once, to start (and restart after a gap).
 
-The gain is computed once, at construction, with numpy only (a Riccati recursion).
+The gains are computed once, at construction, with numpy only (a Riccati equation each).
 """
 
 from dataclasses import dataclass
@@ -43,10 +48,15 @@ SUBSTEP_S = 2.5e-4
 
 @dataclass(frozen=True)
 class ObserverNoise:
-    """The observer's process noise: what its model does not know, per period."""
+    """The observer's process noise, N m and V: what its model does not know, per period."""
 
     torque_noise_nm: float = 8e-3
     voltage_noise_v: float = 0.1
+    held_deg: float = 15.0  # a hand may hold the pendulum this far from upright
+
+    def pendulum_torque_nm(self, plant: PlantParams) -> float:
+        """Return the torque on the pendulum: the hand's at ``held_deg``, e sin(held_deg)."""
+        return plant.k[4] * math.sin(math.radians(min(90.0, self.held_deg)))
 
 
 def expm_small(a: np.ndarray) -> np.ndarray:
@@ -63,13 +73,14 @@ def expm_small(a: np.ndarray) -> np.ndarray:
     return result
 
 
-def linear_model(plant: PlantParams, motor: MotorParams,
-                 hanging: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+def linear_model(plant: PlantParams, motor: MotorParams, hanging: bool = False,
+                 coasting: bool = False) -> Tuple[np.ndarray, np.ndarray]:
     """
     Return (A, G) of the plant and motor linearised upright (or hanging), ``dx = A x + G n``.
 
-    The state is (q0, q1, dq0, dq1, i) with a winding, (q0, q1, dq0, dq1) without; ``n`` is
-    the process noise: a torque on the arm and a voltage on the winding. About q1 = 0 or pi,
+    The state is (q0, q1, dq0, dq1, i) with a winding, (q0, q1, dq0, dq1) without or while
+    the motor coasts (zero duty: the bridge is open, no current, no back-EMF braking); ``n``
+    is the process noise: a torque on the arm and a voltage on the winding. About q1 = 0 or pi,
     eq. (1) is ``M ddq = [u - b0 dq0, +-e dq1_angle - b1 dq1]`` with ``M = [[a, +-c], [+-c, d]]``
     (the viscous friction of the parameter file, if any).
     """
@@ -83,53 +94,62 @@ def linear_model(plant: PlantParams, motor: MotorParams,
     a4[2:4, 2:4] = -m_inv @ np.diag(viscous)
     b4 = np.zeros((4, 1))
     b4[2:4, 0] = m_inv[:, 0]
+    on_pendulum = np.zeros((4, 1))
+    on_pendulum[2:4, 0] = m_inv[:, 1]
     r, kc, ke = motor.gear_ratio, motor.torque_constant_nm_per_a, (
         motor.back_emf_constant_vs_per_rad)
     resistance, inductance = motor.resistance_ohm, motor.inductance_h
+    if coasting:
+        return a4, np.hstack([b4, np.zeros((4, 1)), on_pendulum])
     if inductance <= 0.0:
         a = a4 - (r * kc * ke * r / resistance) * b4 @ np.array([[0.0, 0.0, 1.0, 0.0]])
-        g = np.hstack([b4, b4 * r * kc / resistance])
+        g = np.hstack([b4, b4 * r * kc / resistance, on_pendulum])
         return a, g
     a = np.zeros((5, 5))
     a[:4, :4] = a4
     a[:4, 4] = b4[:, 0] * r * kc
     a[4, 2] = -ke * r / inductance
     a[4, 4] = -resistance / inductance
-    g = np.zeros((5, 2))
+    g = np.zeros((5, 3))
     g[:4, 0] = b4[:, 0]
     g[4, 1] = 1.0 / inductance
+    g[:4, 2] = on_pendulum[:, 0]
     return a, g
 
 
 def steady_kalman_gain(ad: np.ndarray, c: np.ndarray, qd: np.ndarray, rd: np.ndarray,
-                       iterations: int = 100000, tolerance: float = 1e-12) -> np.ndarray:
+                       iterations: int = 64) -> np.ndarray:
     """
     Return K of the steady-state filter ``x+ = x- + K (y - C x-)``.
 
-    The prior covariance P solves ``P = A P A^T - A P C^T (C P C^T + R)^-1 C P A^T + Q``,
-    reached by the recursion from P = Q; K = P C^T (C P C^T + R)^-1.
+    The prior covariance P solves ``P = A P (I + C^T R^-1 C P)^-1 A^T + Q``, the filter's
+    discrete Riccati equation, by the structured doubling algorithm (E. K.-W. Chu et al.,
+    Linear Algebra Appl. 396, 2005): quadratic convergence, tens of iterations;
+    K = P C^T (C P C^T + R)^-1.
     """
-    p = qd.copy()
+    n = ad.shape[0]
+    a, g, h = ad.T.copy(), c.T @ np.linalg.solve(rd, c), qd.copy()
     for _ in range(iterations):
-        s = c @ p @ c.T + rd
-        posterior = p - p @ c.T @ np.linalg.solve(s, c @ p)
-        nxt = ad @ posterior @ ad.T + qd
-        if np.max(np.abs(nxt - p)) <= tolerance * max(1.0, np.max(np.abs(p))):
-            p = nxt
+        w = np.eye(n) + g @ h
+        v_a, v_g = np.linalg.solve(w, a), np.linalg.solve(w, g)
+        a, g, h_next = a @ v_a, g + a @ v_g @ a.T, h + a.T @ h @ v_a
+        done = np.max(np.abs(h_next - h)) <= 1e-14 * np.max(np.abs(h_next))
+        h = 0.5 * (h_next + h_next.T)
+        if done:
             break
-        p = nxt
     else:
-        raise ValueError('the observer\'s Riccati recursion did not converge')
-    return p @ c.T @ np.linalg.inv(c @ p @ c.T + rd)
+        raise ValueError("the observer's Riccati equation did not converge")
+    return h @ c.T @ np.linalg.inv(c @ h @ c.T + rd)
 
 
-def _gain(plant, motor, period_s, resolution_rad, noise, hanging):
-    """Return the steady-state Kalman gain about upright or hanging, as tuples of floats."""
-    a, g = linear_model(plant, motor, hanging)
+def _gain(plant, motor, period_s, resolution_rad, noise, hanging, coasting):
+    """Return the steady-state Kalman gain of one linear model, as tuples of floats."""
+    a, g = linear_model(plant, motor, hanging, coasting)
     n = a.shape[0]
     c = np.zeros((2, n))
     c[0, 0] = c[1, 1] = 1.0
-    spread = g @ np.diag([noise.torque_noise_nm ** 2, noise.voltage_noise_v ** 2]) @ g.T
+    spread = g @ np.diag([noise.torque_noise_nm ** 2, noise.voltage_noise_v ** 2,
+                          noise.pendulum_torque_nm(plant) ** 2]) @ g.T
     rd = np.diag([width ** 2 / 12.0 for width in resolution_rad])
     gain = steady_kalman_gain(expm_small(a * period_s), c, spread * period_s ** 2, rd)
     return tuple(tuple(float(v) for v in row) for row in gain)
@@ -150,10 +170,13 @@ class StateObserver:
         self.plant, self.motor, self.period_s = plant, motor, period_s
         self.substep_s = min(period_s, SUBSTEP_S)
         self.winding = Winding(motor)
-        # One gain for each half: the upright and the hanging pendulum are different systems
-        # (an unstable pair of poles against an oscillating one), and the gain of one does not
-        # keep the estimation error of the other from growing.
-        self.gains = tuple(_gain(plant, motor, period_s, resolution_rad, noise, hanging)
+        # A gain for each half and for the motor driven or coasting: the upright and the
+        # hanging pendulum are different systems (an unstable pair of poles against an
+        # oscillating one), and so are the arm braked by the back-EMF in 0.7 ms and the arm
+        # free of it; the gain of one does not keep the estimation error of another from
+        # growing. Indexed [hanging][coasting].
+        self.gains = tuple(tuple(_gain(plant, motor, period_s, resolution_rad, noise, hanging,
+                                       coasting) for coasting in (False, True))
                            for hanging in (False, True))
         self.state: Optional[Tuple[float, ...]] = None
 
@@ -179,7 +202,7 @@ class StateObserver:
             return self.state
         self._predict(duty_fraction, elapsed_s)
         innovation = (q0 - self.state[0], math.remainder(q1 - self.state[1], 2.0 * math.pi))
-        gain = self.gains[math.cos(self.state[1]) < 0.0]
+        gain = self.gains[math.cos(self.state[1]) < 0.0][duty_fraction == 0.0]
         corrected = [v + k0 * innovation[0] + k1 * innovation[1]
                      for v, (k0, k1) in zip(self.state + (self.winding.current_a,), gain)]
         if len(corrected) == 5:

@@ -100,6 +100,16 @@ class AnswerEstimator:
         if self.observer is not None:
             self.observer.reset()
 
+    def lost(self, duty_sent: float):
+        """
+        Note a packet that went unanswered: the device most likely applies its duty anyway.
+
+        The estimate goes on from the next answer, over the interval the stamps give (the
+        observer starts again only after a gap of RESTART_AFTER_PERIODS periods): a restart
+        would hand the law the firmware's velocities, steps of 3 rad/s, at every lost answer.
+        """
+        self._last_duty = duty_sent
+
     def state(self, measured: tuple, answer: protocol.Answer, duty_sent: float) -> tuple:
         """Return (q0, q1, dq0, dq1) for ``answer`` to the packet of duty ``duty_sent``."""
         if self.observer is None:
@@ -383,13 +393,18 @@ class ExchangeLoop:
         self.stats.record((now_ns - last_tick_ns) * 1e-9, (now_ns - deadline_ns) * 1e-9,
                           answer is not None, age if age is not None else math.inf)
         if answer is None:
+            self.estimator.lost(protocol.fraction_of(negative, duty_u16))
             self._exchange_failed()
             return
         self._last_answer_s = measured_ns * 1e-9
         state = self.estimator.state(state_from_answer(answer, self.settings.limits), answer,
                                      protocol.fraction_of(negative, duty_u16))
         self._state = state
+        closed = self.supervisor.gate is None
         self.supervisor.observe(state, measured_ns * 1e-9, applied)
+        if closed and self.supervisor.gate is not None:
+            # Until now a hand may have held the pendulum, against the observer's model.
+            self._restart_observer()
         if self.active:
             self.published += 1
             self._measured_ns[self.published] = measured_ns
@@ -401,7 +416,6 @@ class ExchangeLoop:
         self.estimator.restart()
 
     def _exchange_failed(self):
-        self._restart_observer()
         self.send(('warn', f'exchange failed: {self.client.last_error}'))
         silent_s = time.monotonic() - self._last_answer_s
         if silent_s >= self.settings.link_timeout_s:

@@ -120,8 +120,15 @@ class HardwareDriver(LifecycleNode):
             f'port {self.settings.port} at {self.settings.baud} baud, '
             f'{1.0 / self.settings.period_s:g} Hz, limit {limits.max_torque_nm:g} N m (motor: '
             f'{motor.stall_torque_nm:.2f} N m at stall), watchdog {limits.command_timeout_s:g} '
-            f's; exchange loop in process {self.exchange.pid}; '
-            f'{"autostart" if self.autostart else "waiting for configure"}')
+            f's; velocities: {self._velocity_source()}; exchange loop in process '
+            f'{self.exchange.pid}; {"autostart" if self.autostart else "waiting for configure"}')
+
+    def _velocity_source(self):
+        plant = self.settings.plant
+        if plant is None:
+            return "the firmware's"
+        return (f'observer on plant {plant.reading} (a = {plant.k[0]:.4g} kg m^2), winding '
+                f'{self.settings.motor.inductance_h:g} H')
 
     def _declare_parameters(self):
         names = []
@@ -161,7 +168,7 @@ class HardwareDriver(LifecycleNode):
                                              "firmware (the device's 5 ms filter)")
         for name, value in load_parameters([PLANT_FILE], 'hardware_driver').items():
             add(name, value, f"the observer's model (default from {PLANT_FILE})")
-        for name in ObserverNoise.__dataclass_fields__:
+        for name in ('torque_noise_nm', 'voltage_noise_v'):
             add(f'observer.{name}', getattr(ObserverNoise, name),
                 "the observer's process noise per period (furuta_ros.core.observer)")
         return names

@@ -38,7 +38,7 @@ from ..core.plant import plant_reading_file, READINGS
 MODEL_PREFIXES = ('plant.', 'friction.', 'motor.')
 # test_compose.py checks this table against what each node declares.
 MODEL_PARAMETERS = {'plant_simulator': MODEL_PREFIXES, 'fake_device': MODEL_PREFIXES,
-                    'controller': ('plant.', 'friction.'), 'hardware_driver': ('motor.',)}
+                    'controller': ('plant.', 'friction.'), 'hardware_driver': MODEL_PREFIXES}
 MODES = ('realtime', 'lockstep')
 PLANTS = ('plant_simulator', 'hardware_driver')
 # The QUBE-Servo 2 runs as a reading of its own: its plant for every node, its motor for the
