@@ -258,7 +258,7 @@ def test_the_driver_serves_the_contract_and_is_recorded_like_the_simulator(rig_f
 # (the driver's loop_delay_*), and on the chain without DDS 2 or 3 periods of extra delay leave
 # it 2.5 or 9.7 deg off upright after 15 s, oscillating, without a fault (test_hardware,
 # test_the_loop_delay_and_stalls_each_controller_tolerates). So: a few degrees, not one.
-HELD_MEDIAN_DEG = {'dual_ann': 5.0, 'lqr': 1.0}
+HELD_MEDIAN_DEG = {'dual_ann': 1.0, 'lqr': 1.0}  # measured: 0.009-0.018, 0.059-0.068
 
 
 @pytest.mark.parametrize('controller_type', ['dual_ann', 'lqr'])
@@ -282,6 +282,9 @@ def test_the_controller_balances_the_fake_robot_end_to_end(rig_factory, controll
     # Held upright: the median over the 8 s after the catch, not over its last second (a kick
     # late in the run decides a last-second median, not this one).
     held.sort()
+    print(f'{controller_type}: median {held[len(held) // 2]:.3f} deg, max {held[-1]:.2f} deg '
+          f'over the 8 s after the catch; loop delay p50 {values["loop_delay_p50_s"]} s, '
+          f'period {values.get("period_mean_s")} s')
     assert held[len(held) // 2] < HELD_MEDIAN_DEG[controller_type], (scheduling, errors[::25])
     assert values['faults'] == '', message
     assert float(values['loop_delay_p50_s']) < 0.005

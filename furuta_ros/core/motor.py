@@ -5,8 +5,9 @@ A DC motor behind a voltage-limited amplifier: command (duty or volts) <-> outpu
 speed, r the gear ratio, Kc and Ke the torque and back-EMF constants of the motor, R its
 resistance: the steady state of the winding. A winding of inductance L reaches it with the
 electrical time constant L / R (``L di/dt = V - R i - Ke r w``, ``tau = r Kc i``): 30 ms on the
-Armandpl/furuta robot (0.24 H, 8 ohm), which its fake device simulates (:class:`Winding`);
-the driver, which cannot see the current, commands the steady state.
+Armandpl/furuta robot (0.24 H, 8 ohm), which its fake device simulates and the driver's
+observer models (:class:`Winding`); the driver, which cannot see the current, commands the
+steady state.
 
 Two motors use it: the Armandpl/furuta robot's (``config/motor_armandpl.yaml``; the driver
 inverts it to command a torque, the fake device applies it to the simulated arm), and the Quanser
