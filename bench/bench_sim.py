@@ -17,7 +17,7 @@ import sys
 import tempfile
 import time
 
-from furuta_ros.analysis.experiments import run_paper
+from furuta_ros.analysis.paper import run_paper
 from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.plant import PlantParams, rk4_step
 from furuta_ros.core.simulate import Scenario, simulate

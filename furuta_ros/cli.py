@@ -1,4 +1,4 @@
-"""The ``furuta-ros`` command line: experiments (and, as the project grows, runs and analysis)."""
+"""The ``furuta-ros`` command line: experiments, runs through the graph, bag analysis."""
 
 import argparse
 import sys
@@ -7,33 +7,68 @@ from .core.plant import READINGS
 from .tools.run import RUN_READINGS
 
 
-def _beyond_the_paper(args):
-    """Run swingup, qube or robustness into out/<name> (or --out); return the exit code."""
-    import importlib
-    module = importlib.import_module(f'.analysis.{args.name}', __package__)
-    out = args.out if args.out != 'out/paper' else f'out/{args.name}'
-    kwargs = {'runs': args.runs, 'seed': args.seed} if args.name == 'robustness' else {}
-    getattr(module, f'run_{args.name}')(out, figures=not args.no_figures, **kwargs)
-    print(f'wrote {out}/report.md, results.json'
-          + ('' if args.no_figures else f', {args.name}.png'))
-    return 0
-
-
-def _experiment(args):
-    if args.name in ('swingup', 'qube', 'robustness'):
-        return _beyond_the_paper(args)
-    from .analysis.experiments import RecordingLost, run_paper
-    readings = args.readings or list(READINGS)
-    unknown = sorted(set(readings) - set(READINGS))
+def _paper(args):
+    from .analysis.paper import RecordingLost, run_paper
+    unknown = sorted(set(args.readings) - set(READINGS))
     if unknown:
         raise SystemExit(f'unknown readings {unknown}; choose from {list(READINGS)}')
     try:
-        run_paper(args.out, readings=readings, figures=not args.no_figures,
+        run_paper(args.out, readings=args.readings, figures=not args.no_figures,
                   graph_modes=tuple(args.graph or ()))
     except RecordingLost as error:
         print(f'error: {error}', file=sys.stderr)
         return 1
     return 0
+
+
+def _wrote(args, name):
+    print(f'wrote {args.out}/report.md, results.json'
+          + ('' if args.no_figures else f', {name}.png'))
+    return 0
+
+
+def _swingup(args):
+    from .analysis.swingup import run_swingup
+    run_swingup(args.out, figures=not args.no_figures)
+    return _wrote(args, 'swingup')
+
+
+def _robustness(args):
+    from .analysis.robustness import run_robustness
+    run_robustness(args.out, runs=args.runs, seed=args.seed, figures=not args.no_figures)
+    return _wrote(args, 'robustness')
+
+
+def _qube(args):
+    from .analysis.qube import run_qube
+    run_qube(args.out, figures=not args.no_figures)
+    return _wrote(args, 'qube')
+
+
+def _paper_options(parser):
+    parser.add_argument('--readings', nargs='+', metavar='READING', default=list(READINGS),
+                        help=f'readings of Table 1, the first one is compared with the paper '
+                             f'(default: {" ".join(READINGS)})')
+    parser.add_argument('--graph', nargs='+', choices=['lockstep', 'realtime'],
+                        help='also run Tables 2 and 3 through the ROS 2 node graph in these '
+                             'modes and compare them with the offline runs')
+
+
+def _robustness_options(parser):
+    parser.add_argument('--runs', type=int, default=1000, help='runs per controller (one '
+                                                               'batch each)')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the draws')
+
+
+# name -> (help, its own options, handler). Each writes report.md, results.json and figures.
+EXPERIMENTS = {
+    'paper': ("the paper's Tables 2-4 and section 4.5 offline, every reading of Table 1",
+              _paper_options, _paper),
+    'swingup': ('the swing-up from hanging over a range of torque limits', None, _swingup),
+    'robustness': ('every controller over batches of perturbed plants and conditions',
+                   _robustness_options, _robustness),
+    'qube': ('every controller on the Quanser QUBE-Servo 2', None, _qube),
+}
 
 
 def _run(args):
@@ -47,7 +82,7 @@ def _run(args):
 
 
 def _analyze(args):
-    from .analysis.bags import analyze
+    from .analysis.analyze import analyze
     from .bag.reader import BagError
     try:
         rows = analyze(args.bag, args.out, figures=not args.no_figures,
@@ -93,26 +128,17 @@ def build_parser():
                     '2020), simulation, experiments and analysis.')
     commands = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     experiment = commands.add_parser(
-        'experiment', help='run the experiments of the paper offline and write a report',
-        description='Run the experiments of the paper (Tables 2-4, section 4.5) with the '
-                    'offline simulator, the swing-up from hanging over a range of torque '
-                    'limits, the batched robustness study, or every controller on the QUBE-'
-                    'Servo 2; write report.md, results.json and PNG figures.')
-    experiment.add_argument('name', choices=['paper', 'swingup', 'robustness', 'qube'],
-                            help='which experiment set')
-    experiment.add_argument('--runs', type=int, default=1000,
-                            help='robustness: runs per controller (one batch each)')
-    experiment.add_argument('--seed', type=int, default=0, help='robustness: seed of the draws')
-    experiment.add_argument('--out', default='out/paper',
-                            help='output directory (default out/<name>)')
-    experiment.add_argument('--readings', nargs='+', metavar='READING',
-                            help=f'readings of Table 1, the first one is compared with the '
-                                 f'paper (default: {" ".join(READINGS)})')
-    experiment.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
-    experiment.add_argument('--graph', nargs='+', choices=['lockstep', 'realtime'],
-                            help='also run Tables 2 and 3 through the ROS 2 node graph in '
-                                 'these modes and compare them with the offline runs')
-    experiment.set_defaults(handler=_experiment)
+        'experiment', help='run an experiment offline and write a report',
+        description='Run one experiment with the offline simulator; write report.md, '
+                    'results.json and PNG figures into --out (default out/<name>).')
+    names = experiment.add_subparsers(dest='name', metavar='NAME', required=True)
+    for name, (text, add_options, handler) in EXPERIMENTS.items():
+        sub = names.add_parser(name, help=text, description=text)
+        sub.add_argument('--out', default=f'out/{name}', help='output directory')
+        sub.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+        if add_options:
+            add_options(sub)
+        sub.set_defaults(handler=handler)
 
     run = commands.add_parser(
         'run', help='run a scenario through the ROS 2 node graph (one process per node)',

@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from furuta_ros.analysis.bags import analyze
+from furuta_ros.analysis.analyze import analyze
 from furuta_ros.bag.reader import BagError
 from furuta_ros.bag.writer import BagWriter
 import numpy as np

@@ -335,7 +335,7 @@ def test_a_bag_of_the_earlier_wrapped_record_form_is_still_read(tmp_path):
 def test_custom_data_written_by_rosbags_labels_the_analysis(tmp_path):
     """A bag rosbags wrote, with --custom-data as ros2 bag record sets it: labels, offline run."""
     import numpy as np
-    from furuta_ros.analysis.bags import analyze
+    from furuta_ros.analysis.analyze import analyze
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -460,7 +460,7 @@ def _flip_one_state_bit(bag_dir):
 
 
 def test_a_flipped_bit_is_refused_by_chunk_or_skipped_and_counted_when_asked(tmp_path, capsys):
-    from furuta_ros.analysis.bags import analyze
+    from furuta_ros.analysis.analyze import analyze
     from furuta_ros.cli import main
     bag = tmp_path / 'flipped'
     _write(bag, count=8000)  # several 768 KiB chunks

@@ -246,7 +246,7 @@ def test_the_driver_serves_the_contract_and_is_recorded_like_the_simulator(rig_f
     _, _, values = rig.wait_for_status(lambda s: 'rtt_p50_s' in s[2])
     assert float(values['rtt_p50_s']) < 0.005 and float(values['period_mean_s']) < 0.005
     rig.close()
-    from furuta_ros.analysis.bags import analyze
+    from furuta_ros.analysis.analyze import analyze
     (row,) = analyze(str(bag), str(tmp_path / 'analysis'), figures=False)
     assert row['messages']['/joint_states'] > 2000 and 'fell' in row
     with BagReader(str(bag)) as reader:

@@ -69,7 +69,7 @@ def test_config_dir_is_found_and_can_be_overridden(monkeypatch, tmp_path):
 def test_core_never_imports_rclpy():
     """The layering rule: the numerical core runs without ROS."""
     code = ('import sys, furuta_ros.core.plant, furuta_ros.core.controllers, '
-            'furuta_ros.core.simulate, furuta_ros.core.metrics, furuta_ros.analysis.experiments;'
+            'furuta_ros.core.simulate, furuta_ros.core.metrics, furuta_ros.analysis.paper;'
             'print(sorted(m for m in sys.modules '
             'if m.split(".")[0] in ("rclpy", "rosidl_runtime_py")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)

@@ -75,7 +75,7 @@ def test_lockstep_run_is_recorded_without_loss_in_rosbag2_layout(recorded):
 
 
 def test_analysis_of_the_recorded_run_matches_the_offline_run(recorded, tmp_path):
-    from furuta_ros.analysis.bags import analyze
+    from furuta_ros.analysis.analyze import analyze
     bag, result = recorded
     rows = analyze(str(bag), str(tmp_path / 'analysis'))
     (row,) = rows

@@ -8,6 +8,8 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 import numpy as np  # noqa: E402
 
+from .spec import PAPER_CONTROLLERS, result_for  # noqa: E402
+
 LABELS = {'dual_ann': 'new (dual ANN)', 'moreno': 'Moreno', 'sicard': 'Sicard',
           'sign': 'U2, sign(r) (48)', 'shl': 'SHL, no U_cor', 'lqr': 'LQR'}
 
@@ -65,7 +67,6 @@ def paper_figures(kept, out_dir):
 
     :param kept: RunSpec -> SimResult, as collected by ``run_paper``.
     """
-    from .experiments import PAPER_CONTROLLERS, result_for
     out = []
 
     def runs(table, names, **extra):

@@ -1,23 +1,20 @@
 """
 The Markdown report of ``experiment paper``: our numbers beside the paper's, and why.
 
-Every number in the report is computed in the run that writes it (the evidence functions below
-run extra simulations where an explanation needs one); none is copied from a previous run.
+Text from numbers only: the rows of the runs (furuta_ros.analysis.runs) and the evidence
+(furuta_ros.analysis.evidence), every one computed in the run that writes the report; none is
+copied from a previous run, and nothing here simulates.
 """
 
-from dataclasses import replace
 import math
 import os
 
-import numpy as np
-
-from .experiments import (
-    decay_rate, DISTURBANCE, DISTURBED, EXTRA_CONTROLLERS, fmt, INITS, linear_eigenvalues,
-    load_plant, NEURON_COUNTS, NOMINAL, PAPER, PAPER_CONTROLLERS, RANDOM_SEED, select)
+from .evidence import EIGEN_CONTROLLERS
+from .spec import DISTURBANCE, EXTRA_CONTROLLERS, INITS, NEURON_COUNTS, PAPER
+from .spec import PAPER_CONTROLLERS, select
+from .text import fmt, NAMES
 from ..core.contract import COMMAND_TOPIC, STATE_TOPIC
-from ..core.controllers import load_controller
 from ..core.plant import PlantParams
-from ..core.simulate import simulate
 
 TABLE2_METRICS = (('max_e1_5_10_deg', 'Max abs(e1) (deg), 5 < t < 10'),
                   ('max_e1_2_10_deg', 'Max abs(e1) (deg), 2 < t < 10'),
@@ -25,8 +22,6 @@ TABLE2_METRICS = (('max_e1_5_10_deg', 'Max abs(e1) (deg), 5 < t < 10'),
                   ('settling_time_s', 'Settling time q1, 2 % (s)'))
 EXTRA_METRICS = (('peak_u_nm', 'Peak abs(u) (N m)'), ('tv_u', 'Total variation of u (N m)'),
                  ('int_u2', 'Integral of u^2 (N^2 m^2 s)'), ('final_q0_deg', 'Final q0 (deg)'))
-NAMES = {'sicard': 'Sicard', 'moreno': 'Moreno', 'dual_ann': 'New (dual ANN)',
-         'sign': 'U2 sign (48)', 'shl': 'SHL only', 'lqr': 'LQR'}
 
 
 def _cell(rows, metric):
@@ -105,47 +100,14 @@ def _other_readings(rows, readings):
     return '\n'.join(lines)
 
 
-def _eigen_table(readings):
-    names = ('dual_ann', 'moreno', 'sicard', 'lqr')
-    lines = ['| reading | ' + ' | '.join(NAMES[n] for n in names) + ' |',
-             '|---|---|---|---|---|']
-    for reading in readings:
-        plant = load_plant(reading)
-        cells = []
-        for name in ('dual_ann', 'moreno', 'sicard', 'lqr'):
-            worst = max(linear_eigenvalues(plant, name).real)
-            cells.append(f'{worst:+.3f}' + (' (unstable)' if worst > 1e-9 else ''))
+def _eigen_table(eigen):
+    lines = ['| reading | ' + ' | '.join(NAMES[n] for n in EIGEN_CONTROLLERS) + ' |',
+             '|---|' + '---|' * len(EIGEN_CONTROLLERS)]
+    for reading, worst in eigen.items():
+        cells = [f'{worst[name]:+.3f}' + (' (unstable)' if worst[name] > 1e-9 else '')
+                 for name in EIGEN_CONTROLLERS]
         lines.append(f'| {reading} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
-
-
-def _survivable_pulse(plant, name, high=2.0, iterations=12):
-    """Largest 0.1 s pendulum pulse (N m) after which the controller still balances."""
-    def survives(torque):
-        scenario = replace(DISTURBED, disturbances=(replace(DISTURBANCE, torque_nm=torque),))
-        return not simulate(plant, load_controller(name, 1e-3, plant), scenario).fell
-    if not survives(0.0):
-        return None
-    low = 0.0
-    if survives(high):
-        return high
-    for _ in range(iterations):
-        mid = 0.5 * (low + high)
-        low, high = (mid, high) if survives(mid) else (low, mid)
-    return low
-
-
-def _printed_sign_fall(plant):
-    result = simulate(plant, load_controller('dual_ann', 1e-3, plant,
-                                             sign_convention='printed'), NOMINAL)
-    return result.fall_time_s
-
-
-def _column_spread(plant, init, duration_s=NOMINAL.duration_s):
-    controller = load_controller('dual_ann', 1e-3, plant, init=init, init_seed=RANDOM_SEED)
-    simulate(plant, controller, replace(NOMINAL, duration_s=duration_s))
-    v = controller.shl.v
-    return float(np.max(np.abs(v - v[:, :1]))), float(np.max(np.abs(v)))
 
 
 def _pulse_conclusion(rows, reading):
@@ -170,23 +132,7 @@ def _reading_conclusion(falls, readings):
             'Table 2 balance; the comparison tables use the default reading.')
 
 
-def _largest_relative_change(rows, reading):
-    worst = 0.0
-    for hidden in NEURON_COUNTS:
-        zero = select(rows, table='neurons', reading=reading, hidden_neurons=hidden, init='zero')
-        rand = select(rows, table='neurons', reading=reading, hidden_neurons=hidden,
-                      init='random')
-        if not zero or not rand or zero[0]['fell'] or rand[0]['fell']:
-            continue
-        for metric in ('max_e1_2_10_deg', 'rms_e1_deg', 'settling_time_s', 'peak_u_nm', 'tv_u'):
-            a, b = zero[0][metric], rand[0][metric]
-            if a and b:
-                worst = max(worst, abs(a - b) / abs(a))
-    return worst
-
-
-def _evidence(rows, kept, readings):
-    plant = load_plant(readings[0])
+def _evidence(rows, evidence, readings):
     reading = readings[0]
     paragraphs = []
 
@@ -202,18 +148,15 @@ def _evidence(rows, kept, readings):
         'their '
         f'published gains, by reading: {fall_text}. The largest real part of the closed-loop '
         "eigenvalues of the upright linearisation under each controller's linear part (its "
-        'networks at their zero initial weights):\n\n' + _eigen_table(readings) + '\n\n'
+        'networks at their zero initial weights):\n\n' + _eigen_table(evidence['eigen'])
+        + '\n\n'
         + _reading_conclusion(falls, readings))
 
     # 2. Convergence speed of the dual ANN.
     paper_rate = math.log(PAPER[('table2', 'dual_ann')]['max_e1_2_10_deg']
                           / PAPER[('table2', 'dual_ann')]['max_e1_5_10_deg']) / 3.0
-    rates = []
-    for r in readings:
-        result = simulate(load_plant(r), load_controller('dual_ann', 1e-3, load_plant(r)),
-                          NOMINAL)
-        if not result.fell:
-            rates.append(f'{r} {decay_rate(result.t, result.q1):.2f}/s')
+    rates = [f'{r} {rate:.2f}/s' for r, rate in evidence['decay_rate'].items()
+             if rate is not None]
     paragraphs.append(
         "**The dual ANN converges more slowly than printed.** The paper's two maxima of "
         f'Table 2 (0.0013 deg after 2 s, 7.5e-9 deg after 5 s) imply that |e1| decays at '
@@ -227,9 +170,7 @@ def _evidence(rows, kept, readings):
         '`furuta_ros.core.metrics.settling_time` (2 % of the initial 30 deg, +-0.6 deg).')
 
     # 3. The disturbance.
-    a, _, c, d, _ = plant.k
-    kick = DISTURBANCE.torque_nm * DISTURBANCE.duration_s * a / (a * d - c * c)
-    survive = {n: _survivable_pulse(plant, n) for n in PAPER_CONTROLLERS + ('lqr',)}
+    d, kick, survive = evidence['m22'], evidence['kick_radps'], evidence['survivable_pulse_nm']
     survive_text = ', '.join(
         f'{NAMES[n]} {"none" if v is None else f"{v:.3f} N m"}' for n, v in survive.items())
     paragraphs.append(
@@ -256,10 +197,10 @@ def _evidence(rows, kept, readings):
             'oscillation that the SHL alone leaves.')
 
     # 5. Hidden neurons.
-    spread_zero, _ = _column_spread(plant, 'zero')
-    spread_start = _column_spread(plant, 'random', duration_s=0.0)[0]
-    spread_random, size_random = _column_spread(plant, 'random')
-    change = _largest_relative_change(rows, reading)
+    spread_zero, _ = evidence['column_spread']['zero']
+    spread_start = evidence['column_spread']['random_start'][0]
+    spread_random, size_random = evidence['column_spread']['random']
+    change = evidence['largest_relative_change']
     paragraphs.append(
         '**Hidden neurons (section 4.5).** With W = V = 0 every hidden neuron receives the '
         'same update forever: after the 10 s run the largest difference between two columns '
@@ -300,7 +241,7 @@ def _evidence(rows, kept, readings):
             '(Table 3, final q0).')
 
     # 8. ERRATA 4.
-    fall = _printed_sign_fall(plant)
+    fall = evidence['printed_sign_fall_s']
     paragraphs.append(
         '**The printed sign (ERRATA 4).** Eq. (34) with the printed sign, u = +(W^T sigma + '
         'Kv r + B Z), on the plant built from M, C, G: the pendulum falls at '
@@ -351,8 +292,8 @@ def _published_recorded(row, topic):
     return cell if published == recorded else f'{cell} **lost**'
 
 
-def write_report(rows, kept, readings, figure_files, path):
-    """Write the Markdown report to ``path``."""
+def write_report(rows, evidence, readings, figure_files, path):
+    """Write the Markdown report to ``path`` (``evidence``: evidence.paper_evidence)."""
     reading = readings[0]
     plant = PlantParams.load(f'plant_{reading}.yaml')
     figures = '\n'.join(f'![{os.path.basename(f)}]({os.path.basename(f)})'
@@ -393,7 +334,7 @@ Tables 2-4; "ours" are this run's. Nothing was tuned to approach the paper's num
 
 {_graph_section(rows)}## Why our numbers differ from the paper's
 
-{_evidence(rows, kept, readings)}
+{_evidence(rows, evidence, readings)}
 
 ## Figures ({reading})
 

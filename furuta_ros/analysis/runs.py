@@ -1,0 +1,99 @@
+"""Running ``experiment paper``: one RunSpec offline, Tables 2 and 3 through the ROS 2 graph."""
+
+from dataclasses import replace
+import os
+import shutil
+import time
+
+import numpy as np
+
+from .bags import load_bag, run_metrics
+from .spec import DISTURBED, GRAPH_SCENARIOS, NOMINAL, plant_files, RANDOM_SEED, RunSpec
+from .spec import EXTRA_CONTROLLERS, PAPER_CONTROLLERS
+from ..core.controllers import load_controller
+from ..core.metrics import empty_metrics, paper_metrics
+from ..core.simulate import simulate
+
+
+def execute(spec):
+    """Run one RunSpec; return (row, SimResult)."""
+    scenario = replace(spec.scenario, plant_files=plant_files(spec.reading, spec.friction))
+    plant = scenario.plant()
+    overrides = {}
+    if spec.hidden_neurons:
+        overrides['hidden_neurons'] = spec.hidden_neurons
+    if spec.init != 'zero':
+        overrides.update(init=spec.init, init_seed=RANDOM_SEED)
+    controller = load_controller(spec.controller, spec.scenario.dt_s, plant, **overrides)
+    result = simulate(plant, controller, scenario)
+    metrics = empty_metrics() if result.fell else paper_metrics(
+        result.t, result.q0, result.q1, result.u)
+    hidden = getattr(getattr(controller, 'shl', None), 'n_hidden', None)
+    hidden = hidden or getattr(getattr(controller, 'nn', None), 'n_hidden', None)
+    row = {
+        'table': spec.table, 'scenario': spec.scenario.name, 'reading': spec.reading,
+        'controller': spec.controller, 'hidden_neurons': hidden,
+        'init': spec.init if hidden else None, 'friction': spec.friction,
+        **metrics, 'fell': result.fell, 'fall_time_s': result.fall_time_s,
+    }
+    return row, result
+
+
+class RecordingLost(RuntimeError):
+    """A graph run's bag holds other than what its nodes published (the report is written)."""
+
+
+def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + EXTRA_CONTROLLERS):
+    """
+    Run Tables 2 and 3 of ``reading`` through the ROS 2 graph (one process per node).
+
+    :param modes: ``lockstep`` and/or ``realtime``.
+    :return: rows (``table`` = graph_<mode>, the offline schema plus the graph's own fields).
+    """
+    from ..tools.run import lost_messages, published_counts, run_scenario  # rclpy: on use
+    rows = []
+    jobs = [(mode, table, scenario, controller) for mode in modes
+            for table, scenario in GRAPH_SCENARIOS for controller in controllers]
+    for index, (mode, table, scenario, controller) in enumerate(jobs, 1):
+        tic = time.perf_counter()
+        log_dir = os.path.join(out_dir, 'graph_logs', f'{mode}_{scenario}_{controller}')
+        bag = os.path.join(out_dir, 'bags', f'{mode}_{scenario}_{controller}')
+        shutil.rmtree(bag, ignore_errors=True)  # a previous demo's bag in this output dir
+        run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir,
+                           record=bag)
+        # The table's numbers come from the bag, through the same analysis `furuta-ros
+        # analyze` runs; the supervisor's own collection cross-checks the count.
+        recorded = load_bag(bag)
+        fell, fall_time, metrics = run_metrics(recorded)
+        row = {'table': f'graph_{mode}', 'of_table': table, 'scenario': scenario,
+               'reading': reading, 'controller': controller, 'hidden_neurons': None,
+               'init': None, 'friction': False, **metrics, 'fell': fell,
+               'fall_time_s': fall_time, 'bag': bag, 'bag_messages': recorded.counts,
+               'published': published_counts(run.graph.logs),
+               'states': run.states, 'commands': run.commands,
+               'missing_periods': run.missing_periods,
+               'exit_codes': {k: int(v) for k, v in run.exit_codes.items()},
+               'max_deviation_from_offline_rad': _deviation(run, table, controller, reading),
+               'served_fraction': run.plant_summary.get('served_fraction'),
+               'latency_p50_s': run.plant_summary.get('latency_p50_s'),
+               'loop_rate_hz': run.plant_summary.get('rate_hz')}
+        row['lost'] = lost_messages(recorded.counts, row['published'])
+        rows.append(row)
+        outcome = f'fell at {row["fall_time_s"]:.3f} s' if row['fell'] else (
+            f'rms {row["rms_e1_deg"]:.3f} deg')
+        if row['lost'] or not row['published']:
+            outcome += f' LOST {row["lost"] or "(no published counts)"}'
+        stream.write(f'[graph {index:2d}/{len(jobs)}] {mode} {scenario} {reading} '
+                     f'{controller:<10} {outcome:<20} {time.perf_counter() - tic:5.1f} s\n')
+        stream.flush()
+    return rows
+
+
+def _deviation(run, table, controller, reading):
+    """Return max |q(graph) - q(offline)| over the samples both have, rad."""
+    scenario = NOMINAL if table == 'table2' else DISTURBED
+    _, offline = execute(RunSpec(table, scenario, reading, controller))
+    n = min(len(offline.t), len(run.graph.t))
+    if n == 0:
+        return None
+    return float(np.max(np.abs(run.graph.state[:n, :2] - offline.state[:n, :2])))
