@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 ROS2TOOLS ?= $(wildcard ../shared/ros2tools/install.sh)
 ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
-.PHONY: demo test bench bench-graph bench-bag bench-batch bench-flood lint clean
+.PHONY: demo test test-fast test-tier bench bench-graph bench-bag bench-batch bench-flood lint clean
 
 # test/mcap_js: Foxglove's MCAP and CDR readers under Node, an independent reader of the bags
 # (npm ci from its lock file; without npm the tests that use it skip).
@@ -31,8 +31,17 @@ demo: $(STAMP)
 $(abspath $(VENV))/ros2tools.env: $(STAMP) $(ROS2TOOLS)
 	bash $(ROS2TOOLS) $(VENV)
 
+# Every tier (what CI runs). The tiers (test/conftest.py, setup.cfg): unit, simulation, graph,
+# realtime, package; `make test-fast` is the unit tier (under a minute), `make test-tier
+# TIER=graph` one.
 test: $(STAMP) $(ROS2TOOLS_ENV)
 	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q test
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q --tier unit test
+
+test-tier: $(STAMP) $(ROS2TOOLS_ENV)
+	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q --tier $(TIER) test
 
 bench: $(STAMP)
 	$(PY) bench/bench_sim.py

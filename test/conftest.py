@@ -1,4 +1,4 @@
-"""Shared fixtures: the plant readings and a short helper to run a closed loop."""
+"""Shared fixtures (plant readings, the test's own domain, graph and peer) and the test tiers."""
 
 import math
 
@@ -44,3 +44,30 @@ def peer(domain):
     node = Peer(domain)
     yield node
     node.close()
+
+
+TIERS = ('unit', 'simulation', 'graph', 'realtime', 'package')
+
+
+def pytest_addoption(parser):
+    """``--tier NAME`` (repeatable): run only the tests of these tiers (make test-fast: unit)."""
+    parser.addoption('--tier', action='append', choices=TIERS, default=[],
+                     help='run only the tests of this tier (repeatable; default: all)')
+
+
+def tier_of(item):
+    """Return the test's tier: its closest tier marker (its own, else its module's)."""
+    return next((mark.name for mark in item.iter_markers() if mark.name in TIERS), None)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Refuse a test without a tier; with ``--tier``, deselect the other tiers."""
+    untiered = [item.nodeid for item in items if tier_of(item) is None]
+    if untiered:
+        raise pytest.UsageError(f'{len(untiered)} test(s) without a tier marker '
+                                f'({", ".join(TIERS)}): ' + ', '.join(untiered[:5]))
+    wanted = config.getoption('tier')
+    if wanted:
+        kept = [item for item in items if tier_of(item) in wanted]
+        config.hook.pytest_deselected(items=[item for item in items if item not in kept])
+        items[:] = kept

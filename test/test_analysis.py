@@ -11,6 +11,8 @@ import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray
 
+pytestmark = pytest.mark.unit
+
 
 def _rosbags_bag(path, count=2000):
     """Write a rosbag2-layout MCAP bag with the rosbags library: a decaying pendulum angle."""
@@ -34,6 +36,7 @@ def _rosbags_bag(path, count=2000):
             writer.write(connection, k * 1000000, store.serialize_cdr(msg, msg.__msgtype__))
 
 
+@pytest.mark.simulation
 def test_a_bag_from_an_independent_writer_is_analysed(tmp_path):
     bag = tmp_path / 'theirs'
     _rosbags_bag(bag)
@@ -76,6 +79,7 @@ def test_bad_bags_are_clear_errors(tmp_path):
         analyze(str(theirs), str(tmp_path / 'out'))
 
 
+@pytest.mark.package
 def test_cli_reports_errors_with_exit_code_2(tmp_path):
     out = subprocess.run([sys.executable, '-m', 'furuta_ros.cli', 'analyze',
                           str(tmp_path / 'nothing'), '--out', str(tmp_path / 'o')],

@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
+pytestmark = pytest.mark.unit
+
 PLANT = PlantParams.load()
 LAMBDA = 10.0  # the paper's lambda
 PLANTS = ['plant_pendulum_length.yaml', 'plant_qube_servo2.yaml']
@@ -92,6 +94,7 @@ def run(arm_lambda, seconds=15.0):
         duration_s=seconds, initial_state=(0.5, math.radians(30.0), 0.0, 0.0)))
 
 
+@pytest.mark.simulation
 def test_the_arm_returns_to_its_set_point_with_arm_regulation_only():
     paper, regulated = run(0.0), run(2.0)
     assert not paper.fell and not regulated.fell

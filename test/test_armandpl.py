@@ -8,6 +8,8 @@ from furuta_ros.core.plant import accelerations_sc, gravity_vector, mass_matrix,
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 PLANT_FILE = 'plant_armandpl.yaml'
 
 

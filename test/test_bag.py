@@ -13,6 +13,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 import yaml
 
+pytestmark = pytest.mark.unit
+
 QOS = [layout.qos_profile(depth=2000)]
 HASH = 'RIHS01_' + '0' * 64
 
@@ -189,6 +191,7 @@ while True:
 """
 
 
+@pytest.mark.realtime
 def test_a_hard_killed_bag_is_readable_after_repair(tmp_path):
     import signal
     import subprocess
@@ -236,6 +239,7 @@ print(count, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
 
+@pytest.mark.package
 def test_repair_streams_its_memory_is_a_chunks_not_the_files(tmp_path):
     """Peak RSS of a repair: an 8 MB and a 38 MB bag within 10 MB (it held every message)."""
     import subprocess
@@ -459,6 +463,7 @@ def _flip_one_state_bit(bag_dir):
     return path
 
 
+@pytest.mark.simulation
 def test_a_flipped_bit_is_refused_by_chunk_or_skipped_and_counted_when_asked(tmp_path, capsys):
     from furuta_ros.analysis.analyze import analyze
     from furuta_ros.cli import main
@@ -493,6 +498,7 @@ def _killed_bag(bag_dir, count=8000, damaged=False):
     return path, len(chunks)
 
 
+@pytest.mark.simulation
 def test_repair_drops_a_damaged_chunk_keeps_the_true_original_and_can_run_twice(tmp_path):
     from furuta_ros.bag.repair import repair
     bag = tmp_path / 'killed'
@@ -590,6 +596,7 @@ def test_every_golden_bag_is_read_whole_and_refused_by_analyze_in_one_line(tmp_p
         assert len(lines) == 1 and 'has no /joint_states' in lines[0], (bag, lines)
 
 
+@pytest.mark.simulation
 def test_a_split_bag_is_analysed_whole(tmp_path):
     """Two files listed in metadata.yaml, as rosbag2 splits a recording: every state."""
     from furuta_ros.analysis.bags import load_bag

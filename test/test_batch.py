@@ -10,6 +10,8 @@ from furuta_ros.core.simulate import Scenario, simulate
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 NOMINAL = PlantParams.load()
 
 
@@ -40,6 +42,7 @@ def test_one_batched_step_is_the_single_step_for_each_plant():
         assert batched[i] == pytest.approx(single, rel=1e-12, abs=1e-15)
 
 
+@pytest.mark.simulation
 def test_batched_lqr_runs_equal_the_single_run_simulator():
     plants = drawn_plants(8, seed=2)
     rng = np.random.default_rng(3)
@@ -58,6 +61,7 @@ def test_coulomb_friction_is_refused_for_now():
         BatchPlants.of([plant])
 
 
+@pytest.mark.simulation
 @pytest.mark.parametrize('init', ['zero', 'random'])
 def test_batched_dual_ann_runs_equal_the_single_run_simulator(init):
     from furuta_ros.core.batch import BatchDualANN, simulate_batch
@@ -72,6 +76,7 @@ def test_batched_dual_ann_runs_equal_the_single_run_simulator(init):
     assert_runs_equal(batch, plants, single, x0, 2.0)
 
 
+@pytest.mark.simulation
 @pytest.mark.parametrize('name, overrides', [
     ('sign', {}), ('shl', {'init': 'random'}), ('moreno', {}), ('moreno', {'init': 'random'}),
     ('sicard', {'init': 'random'}),
@@ -99,6 +104,7 @@ def test_a_controller_without_a_batched_form_is_refused():
         batched(EnergySwingUp(1e-3, NOMINAL))
 
 
+@pytest.mark.simulation
 def test_delay_noise_and_pulses_are_the_single_runs_too():
     """Per-run delays of 0-3 periods, sensor noise, a pulse of its own: run for run equal."""
     from furuta_ros.core.batch import BatchConditions, BatchDualANN, simulate_batch
@@ -130,6 +136,7 @@ def test_a_scenario_draws_its_noise_from_its_seed():
     assert Scenario().measurement_noise() is None
 
 
+@pytest.mark.simulation
 def test_the_batched_metrics_are_the_single_runs():
     from furuta_ros.core.metrics import paper_metrics
     plants = drawn_plants(3, seed=8)

@@ -9,6 +9,8 @@ import pytest
 import rclpy
 import yaml
 
+pytestmark = pytest.mark.unit
+
 
 def _by_name(nodes):
     return {spec.name: spec for spec in nodes}
@@ -95,6 +97,7 @@ def _prepare(name, tmp_path):
         writer.close()
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize('name', sorted(NODE_CLASSES))
 def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path):
     """compose.MODEL_PARAMETERS is checked against the nodes themselves, not kept by hand."""
@@ -152,6 +155,7 @@ def _absurd(parameter):
     return None
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize('name', sorted(NODE_CLASSES))
 def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path):
     """1e300 (2**62 for an integer) in any one numeric parameter: refused at start-up."""

@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 DT = 1e-3
 
 
@@ -110,6 +112,7 @@ def test_same_inputs_give_bit_identical_outputs(controller_type, plant):
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 
+@pytest.mark.simulation
 @settings(max_examples=60, deadline=None)
 @given(st.sampled_from(CONTROLLER_TYPES), st.lists(st.tuples(finite, finite, finite, finite),
                                                    min_size=1, max_size=40))
@@ -129,6 +132,7 @@ def test_saturation_is_respected(controller_type, plant):
     assert max(abs(u) for u in outputs) == pytest.approx(0.5)
 
 
+@pytest.mark.simulation
 def test_weights_stay_bounded_over_a_long_disturbed_run(plant):
     """e-modification: over 60 s of noise-driven motion |W| stays below its bound 1/k."""
     controller = load_controller('dual_ann', DT, plant)

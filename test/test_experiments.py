@@ -7,6 +7,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.package
+
 ROW_KEYS = {'table', 'scenario', 'reading', 'controller', 'hidden_neurons', 'init',
             'max_e1_5_10_deg', 'max_e1_2_10_deg', 'rms_e1_deg', 'settling_time_s', 'tv_u',
             'int_u2', 'peak_u_nm', 'final_q0_deg'}

@@ -20,6 +20,8 @@ from std_srvs.srv import Trigger
 
 from .graph_helpers import next_domain
 
+pytestmark = pytest.mark.graph
+
 DT = 1e-3
 
 
@@ -82,6 +84,7 @@ def test_arm_tracking_through_the_graph_equals_the_offline_run(run_domain):
     assert np.max(np.abs(run.graph.state[:, 0] - reference.q0_d)[reference.t > 5.0]) < 0.3
 
 
+@pytest.mark.realtime
 def test_realtime_graph_balances_from_30_deg(run_domain):
     run = run_scenario('nominal', mode='realtime', duration_s=5.0, domain_id=run_domain)
     assert not run.fell
@@ -203,6 +206,7 @@ def test_plant_rejects_bad_commands_and_disturbances(graph, peer):
     assert 'late by' in log
 
 
+@pytest.mark.realtime
 def test_killing_the_controller_zeroes_the_torque_within_the_watchdog(graph, peer):
     timeout_s = 0.05
     graph.start('controller', ('controller.yaml',))

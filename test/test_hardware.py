@@ -27,6 +27,8 @@ from furuta_ros.hardware.selftest import run_self_test, SelfTestError, SelfTestS
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 PLANT = PlantParams.load(DEFAULT_PLANT_FILE)
 
 
@@ -132,6 +134,7 @@ def pty_device(port, target, first, *rest):
         os.close(slave)
 
 
+@pytest.mark.realtime
 def test_the_host_resynchronises_after_garbage_and_truncated_answers(tmp_path):
     """A responder on a real pseudo-terminal misbehaves, then behaves; the host keeps up."""
     port = str(tmp_path / 'tty')
@@ -152,6 +155,7 @@ def test_the_host_resynchronises_after_garbage_and_truncated_answers(tmp_path):
     assert all(r is not None and r.duty == 1000 for r in results[3:])  # back in step
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize('dropped, configured', [(0, True), (3, True), (10 ** 6, False)])
 def test_configure_resends_reset_until_the_device_answers(tmp_path, dropped, configured):
     """Lost RESET answers cost resends within link_timeout_s; a silent device fails configure."""
@@ -220,6 +224,7 @@ def _exchanges_with_a_faulty_device(tmp_path, faults, count):
     return client, results
 
 
+@pytest.mark.realtime
 def test_answers_a_byte_out_of_step_are_refused_however_many_come_in_a_row(tmp_path):
     """
     Forty answers in a row read a byte late are all refused; the sound ones after are taken.
@@ -240,6 +245,7 @@ def test_answers_a_byte_out_of_step_are_refused_however_many_come_in_a_row(tmp_p
     assert 'device clock went from' in client.last_error
 
 
+@pytest.mark.realtime
 def test_a_rebooted_device_s_new_clock_is_taken_after_20_ms(tmp_path):
     """Its stamps start again from zero and count at the host's rate: taken, not refused."""
     client, results = _exchanges_with_a_faulty_device(
@@ -250,6 +256,7 @@ def test_a_rebooted_device_s_new_clock_is_taken_after_20_ms(tmp_path):
     assert results[refused].timestamp_us < results[0].timestamp_us
 
 
+@pytest.mark.realtime
 def test_configure_lets_the_firmwares_velocity_estimate_settle_after_reset(tmp_path):
     """A reconfigure with the arm 1 rad off zero: the RESET spike (-190 rad/s) is waited out."""
     port = str(tmp_path / 'tty')
@@ -292,6 +299,7 @@ def in_child(request, value):
         child.join(10.0)
 
 
+@pytest.mark.realtime
 def test_the_exchange_loop_asks_for_sched_fifo_and_says_what_it_got():
     """What the loop reports (its `scheduling` figure) is what the kernel applied."""
     done, message, policy, priority, _ = in_child(set_realtime_priority, 50)
@@ -306,6 +314,7 @@ def test_the_exchange_loop_asks_for_sched_fifo_and_says_what_it_got():
     assert set_realtime_priority(0) == (False, 'normal scheduling')
 
 
+@pytest.mark.realtime
 def test_cpu_affinity_pins_every_thread_of_the_process_and_says_what_it_got():
     """What the loop and the fake report (their `cpus`) is where each of their threads runs."""
     cpu = os.cpu_count() - 1
@@ -319,6 +328,7 @@ def test_cpu_affinity_pins_every_thread_of_the_process_and_says_what_it_got():
     assert not done and message.startswith('cpu 4096 refused')
 
 
+@pytest.mark.realtime
 def test_a_missing_port_is_a_link_error(tmp_path):
     with pytest.raises(LinkError, match='cannot open'):
         SerialLink(str(tmp_path / 'nothing'))
@@ -614,6 +624,7 @@ def test_the_chain_balances_through_quantised_filtered_encoders_and_the_motor(co
     assert peak == pytest.approx(DriverLimits().max_torque_nm)  # the catch from 30 deg saturates
 
 
+@pytest.mark.simulation
 def test_the_loop_delay_and_stalls_each_controller_tolerates():
     """
     With the firmware's velocities the dual ANN loses the pendulum to a few ms of delay.
@@ -649,6 +660,7 @@ def test_the_loop_delay_and_stalls_each_controller_tolerates():
 ROBOT_FILES = ('controller.yaml', 'controller_armandpl.yaml')
 
 
+@pytest.mark.simulation
 def test_the_robot_s_gains_are_the_derived_ones():
     """config/controller_armandpl.yaml holds what analysis derives from the two plants."""
     robot = PlantParams.load('plant_armandpl.yaml')
@@ -663,6 +675,7 @@ def test_the_robot_s_gains_are_the_derived_ones():
         robot, values['dual_ann.lambda'], values['dual_ann.arm_rate_weight']), rel=1e-3)
 
 
+@pytest.mark.simulation
 @pytest.mark.parametrize('start_deg', [5.0, 14.9])
 def test_the_robot_s_lqr_balances_the_emulated_robot_behind_its_winding(start_deg):
     """
@@ -687,6 +700,7 @@ def test_the_robot_s_lqr_balances_the_emulated_robot_behind_its_winding(start_de
     assert peak == pytest.approx(DriverLimits().max_torque_nm)
 
 
+@pytest.mark.simulation
 @pytest.mark.parametrize('start_deg', [5.0, 10.0])
 def test_the_dual_ann_s_derived_gains_hold_the_robot_through_the_driver_s_observer(start_deg):
     """
@@ -718,6 +732,7 @@ def test_the_dual_ann_s_derived_gains_hold_the_robot_through_the_driver_s_observ
     assert not upright(device, 45.0)
 
 
+@pytest.mark.simulation
 def test_the_dual_ann_holds_the_robot_at_the_graph_s_loop_rate_not_below_it():
     """
     The dual ANN needs about 700 Hz on the robot; the graph here runs at 740-920 Hz.
@@ -744,6 +759,7 @@ def test_the_dual_ann_holds_the_robot_at_the_graph_s_loop_rate_not_below_it():
     assert not supervisor.tripped and upright(device, 1.0)
 
 
+@pytest.mark.simulation
 def test_without_the_arm_weight_the_dual_ann_lets_the_robot_s_arm_drift_to_its_soft_limit():
     """
     Hold the robot with lambda0 = 0 (the paper's form) until the arm reaches its soft limit.
@@ -758,6 +774,7 @@ def test_without_the_arm_weight_the_dual_ann_lets_the_robot_s_arm_drift_to_its_s
     assert not upright(device, 45.0) and abs(device.state[0]) > 6.0
 
 
+@pytest.mark.simulation
 def test_the_dual_ann_catches_the_robot_from_13_deg_not_from_the_gate_s_edge():
     """
     The dual ANN's catch on the emulated robot ends between 13 and 14.9 deg; friction ends it.
@@ -805,6 +822,7 @@ def test_the_derived_swingup_brings_the_robot_s_model_up_behind_a_torque_source(
     assert np.abs(result.state[:, 0]).max() < 2.0 * math.pi  # inside the arm's soft limit
 
 
+@pytest.mark.simulation
 def test_the_robot_swings_up_from_hanging_through_its_motor_only_with_the_rate_servo():
     """
     The whole chain under 24 V and the file's 0.5 N m: swing-up, catch, LQR, in 10 s.
@@ -884,6 +902,7 @@ def test_the_self_test_refuses_a_pendulum_off_hanging_a_slow_link_and_a_dead_mot
         self_test(link)
 
 
+@pytest.mark.realtime
 def test_a_host_held_up_before_it_reads_an_answer_does_not_refuse_the_next_one():
     """
     The device counts from the earlier packet's sending to the later answer's reading.

@@ -26,6 +26,8 @@ from std_srvs.srv import Trigger
 
 from .graph_helpers import Graph, lease, next_domain, PauseProbe, Peer
 
+pytestmark = pytest.mark.realtime
+
 OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                      reliability=ReliabilityPolicy.BEST_EFFORT)
 

@@ -7,6 +7,8 @@ import sys
 from ament_pep257.main import main as pep257_main
 import pytest
 
+pytestmark = pytest.mark.package
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PATHS = [os.path.join(ROOT, p) for p in ('furuta_ros', 'test', 'bench', 'launch', 'setup.py')]
 AMENT_FLAKE8 = os.path.join(os.path.dirname(sys.executable), 'ament_flake8')

@@ -8,6 +8,8 @@ from furuta_ros.core.metrics import (
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 DT = 1e-3
 T = np.arange(10001) * DT  # 0 .. 10 s
 

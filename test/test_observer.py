@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+pytestmark = pytest.mark.unit
+
 ROBOT = PlantParams.load('plant_armandpl.yaml')
 MOTOR = MotorParams.load('motor_armandpl.yaml')
 RESOLUTION = (2.0 * math.pi / protocol.MOTOR_COUNTS, 2.0 * math.pi / protocol.PENDULUM_COUNTS)

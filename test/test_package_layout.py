@@ -9,6 +9,8 @@ import pytest
 
 from .ros2_tools import require
 
+pytestmark = pytest.mark.package
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXECUTABLES = ('plant_simulator', 'controller', 'disturbance_injector', 'recorder', 'replayer',
                'hardware_driver', 'fake_device', 'arm_reference', 'furuta-ros')

@@ -11,6 +11,8 @@ from furuta_ros.core.params import config_dir, load_parameters, ParameterError
 from furuta_ros.core.plant import plant_reading_file, PlantParams, READINGS
 import pytest
 
+pytestmark = pytest.mark.unit
+
 
 def test_wildcard_and_node_sections_merge_with_later_files_winning(tmp_path):
     first = tmp_path / 'a.yaml'

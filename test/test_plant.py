@@ -15,6 +15,8 @@ import sympy as sp
 
 from .conftest import Q1_30
 
+pytestmark = pytest.mark.unit
+
 angles = st.floats(-math.pi, math.pi)
 rates = st.floats(-20.0, 20.0)
 torques = st.floats(-5.0, 5.0)
@@ -120,6 +122,7 @@ def _lagrangian_model():
     return sp.lambdify((params, x, a), eqs, 'math')
 
 
+@pytest.mark.simulation
 def test_dynamics_agree_with_an_independent_lagrangian_derivation(any_plant):
     eom = _lagrangian_model()
     p = any_plant
@@ -178,6 +181,7 @@ def test_friction_is_off_by_default_and_loads_from_its_file():
     assert friction.coulomb_static_nm[1] > friction.coulomb_dynamic_nm[1] > 0.0
 
 
+@pytest.mark.simulation
 def test_friction_work_balances_the_energy_loss():
     """dE/dt = u dq0 + sum(friction torque * rate): integrate both with one RK4 in the test."""
     p = _friction_plant()

@@ -24,6 +24,8 @@ import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
+pytestmark = pytest.mark.unit
+
 PLANT = PlantParams.load()
 BOUNDS = StateBounds(sampling_rate_bound(1000.0))
 finite = st.floats(allow_nan=False, allow_infinity=False)
@@ -61,6 +63,7 @@ def test_one_state_of_1e308_is_survived_by_every_law(kind):
     assert worst < max(math.radians(3.0), 2.0 * clean), (worst, clean)
 
 
+@pytest.mark.simulation
 @settings(max_examples=300, deadline=None)
 @given(kind=st.sampled_from(CONTROLLER_TYPES), values=st.lists(
     st.tuples(extreme, extreme, extreme, extreme), min_size=1, max_size=6))

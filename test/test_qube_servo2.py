@@ -20,6 +20,8 @@ import pytest
 
 from . import courseware
 
+pytestmark = pytest.mark.unit
+
 # Quanser's published values (qube2_rotpen_param.m), in the courseware's names.
 RM, KT, KM = 8.4, 0.042, 0.042
 MR, LR, MP, LP, DR, DP, G = 0.095, 0.085, 0.024, 0.129, 0.0015, 0.0005, 9.81
@@ -186,6 +188,7 @@ def test_lqr_with_the_qube_weight_balances_without_chattering():
     assert np.sum(np.abs(np.diff(printed.u))) > 100.0
 
 
+@pytest.mark.simulation
 def test_the_study_reports_every_form(tmp_path):
     results = study.run_qube(str(tmp_path), controllers=('dual_ann', 'sicard'),
                              scales=(0.011,), figures=False, stream=io.StringIO())

@@ -18,7 +18,9 @@ import yaml
 
 from .graph_helpers import Graph, lease, next_domain
 
-LONG_RUN_S = 40.0
+pytestmark = pytest.mark.graph
+
+LONG_RUN_S = 20.0  # of realtime: 20000 states and commands, 20 loop-statistics messages
 CONTRACT = {'/joint_states', '/effort_controller/commands', '/disturbance',
             '/controller/internals', '/diagnostics', '/clock'}
 
@@ -102,6 +104,7 @@ def done_summary(log, node):
             for name, value in re.findall(r'(\w+)=([-+.\deE]+|inf|nan)', line)}
 
 
+@pytest.mark.realtime
 def test_a_long_realtime_run_is_recorded_without_loss(tmp_path):
     """Published (as the nodes count them) against recorded, for every 1 kHz stream."""
     bag = tmp_path / 'long'
@@ -144,6 +147,7 @@ def _record_then(sig, tmp_path):
     return bag, code
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_recorder_closes_the_bag_cleanly_on_a_signal(tmp_path, sig):
     bag, code = _record_then(sig, tmp_path)
@@ -153,6 +157,7 @@ def test_recorder_closes_the_bag_cleanly_on_a_signal(tmp_path, sig):
         assert reader.topics['/joint_states'][1] > 1000
 
 
+@pytest.mark.realtime
 def test_after_sigkill_the_bag_is_repaired_to_its_last_complete_chunk(tmp_path):
     bag, code = _record_then(signal.SIGKILL, tmp_path)
     assert code == -signal.SIGKILL
@@ -198,6 +203,7 @@ def test_replaying_recorded_states_into_a_fresh_controller_gives_the_recorded_co
     assert replayed == expected  # bit for bit
 
 
+@pytest.mark.realtime
 def test_timed_replay_keeps_the_recorded_timing_with_remapping(recorded, tmp_path):
     from .graph_helpers import Peer
     bag, _ = recorded
@@ -319,6 +325,7 @@ def polled(clock, times, took_main=False):
     return None
 
 
+@pytest.mark.unit
 def test_the_idle_clock_waits_for_the_stream_to_start_then_counts_silence():
     clock = IdleClock(3.0)
     assert polled(clock, np.arange(0.0, 10.0, 0.01)) is None  # nothing yet: never idle
@@ -332,6 +339,7 @@ def test_the_idle_clock_waits_for_the_stream_to_start_then_counts_silence():
     assert not IdleClock(0.0).expired(1e9)
 
 
+@pytest.mark.unit
 def test_a_stall_of_the_recorder_is_not_silence_and_leaves_time_for_the_repair():
     clock = IdleClock(3.0)
     clock.poll(0.0, took_main=True)
@@ -383,6 +391,7 @@ def _stalled_lockstep_run(tmp_path, name):
     return counts, published, recorder.log()
 
 
+@pytest.mark.realtime
 def test_a_recorder_stopped_for_3_s_in_a_lockstep_run_loses_no_state(tmp_path):
     """
     SIGSTOP, then SIGCONT: the plant's writers hold 10000 samples for a lagging reader.

@@ -6,6 +6,9 @@ import json
 from furuta_ros.analysis.robustness import CONTROLLERS, draw_conditions, run_robustness
 from furuta_ros.core.controllers import CONTROLLER_TYPES
 import numpy as np
+import pytest
+
+pytestmark = pytest.mark.unit
 
 # One controller of each batched kind (the dual ANN family, a baseline, LQR), to keep it short.
 SOME = ('sign', 'sicard', 'lqr')
@@ -15,6 +18,7 @@ def test_the_study_covers_every_controller():
     assert CONTROLLERS == CONTROLLER_TYPES
 
 
+@pytest.mark.simulation
 def test_the_study_is_seeded_and_writes_its_report(tmp_path):
     first = run_robustness(str(tmp_path / 'a'), runs=12, duration_s=2.0, figures=False,
                            stream=io.StringIO(), controllers=SOME)

@@ -25,6 +25,8 @@ from std_srvs.srv import Trigger
 
 from .graph_helpers import Graph, next_domain
 
+pytestmark = pytest.mark.graph
+
 
 def _stamp_ns(ns):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -177,6 +179,7 @@ def zero_torque_s(log):
     return total
 
 
+@pytest.mark.realtime
 def test_a_flood_of_invalid_commands_cannot_starve_the_valid_ones(graph, peer):
     """
     Ten thousand NaN commands a second for 3 s, from another process: the valid ones get through.

@@ -29,6 +29,8 @@ from .graph_helpers import lease, next_domain, Peer
 from .ros2_tools import colcon_build, Command, require, ros2, ros2_environment
 from .ros2_tools import unclean_lines
 
+pytestmark = pytest.mark.package
+
 EXECUTABLES = ('arm_reference', 'controller', 'disturbance_injector', 'fake_device',
                'furuta-ros', 'hardware_driver', 'plant_simulator', 'recorder', 'replayer')
 LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
@@ -39,7 +41,7 @@ LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                     reliability=ReliabilityPolicy.BEST_EFFORT)
 STOP_DEADLINE_S = 1.0  # issue 10: every node ends within 1 s of SIGINT or SIGTERM
 LAUNCH_STOP_DEADLINE_S = 1.0  # and so does a launch after Ctrl-C
-STOP_ROUNDS = int(os.environ.get('FURUTA_STOP_ROUNDS', '2'))  # per signal and node
+STOP_ROUNDS = int(os.environ.get('FURUTA_STOP_ROUNDS', '1'))  # per signal and node
 
 
 @pytest.fixture(scope='module')

@@ -8,6 +8,8 @@ from furuta_ros.core.simulate import Pulse, Scenario, simulate
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 
 class Recorder(Controller):
     """A controller that logs what it is given and returns a fixed torque schedule."""

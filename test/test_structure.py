@@ -3,6 +3,10 @@
 import ast
 import os
 
+import pytest
+
+pytestmark = pytest.mark.unit
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGE = 'furuta_ros'
 

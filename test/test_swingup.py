@@ -14,6 +14,8 @@ from furuta_ros.core.simulate import Pulse, Scenario, simulate
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 PLANT = PlantParams.load()
 HANGING = (0.0, math.pi, 0.0, 0.0)
 DT = 1e-3
@@ -82,6 +84,7 @@ def test_swing_up_and_catch_from_hanging_at_4_nm(balance):
     assert result.signals['catches'][-1] == 1.0  # caught once, held
 
 
+@pytest.mark.simulation
 def test_a_weak_motor_needs_more_swings_and_too_weak_a_motor_never_gets_there():
     outcomes = {}
     for limit in (4.0, 1.0, 0.2):
@@ -143,6 +146,7 @@ def test_the_swingup_experiment_writes_its_report(tmp_path):
     assert '| lqr | 4 | yes |' in report and '| lqr | 0.2 | no | - |' in report
 
 
+@pytest.mark.package
 def test_the_experiment_runs_from_the_command_line(tmp_path):
     """``furuta-ros experiment swingup`` (the path make demo takes for every experiment)."""
     out = subprocess.run([sys.executable, '-m', 'furuta_ros.cli', 'experiment', 'swingup',

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from rclpy.qos import QoSProfile
 
+pytestmark = pytest.mark.unit
+
 
 def test_loop_stats_of_a_known_sequence():
     stats = LoopStats(1e-3, capacity=4)

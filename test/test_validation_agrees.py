@@ -9,6 +9,8 @@ from furuta_ros.core.params import ParameterError
 from furuta_ros.core.plant import PlantParams
 import pytest
 
+pytestmark = pytest.mark.unit
+
 PLANT = PlantParams.load()
 
 
