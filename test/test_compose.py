@@ -1,6 +1,7 @@
 """The one composition of the graph (tools/compose.py): precedence, filters, mistakes."""
 
 import importlib
+import os
 
 from furuta_ros.core.params import ParameterError
 from furuta_ros.tools.compose import hardware_graph, MODEL_PARAMETERS, MODEL_PREFIXES
@@ -109,6 +110,18 @@ def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path):
     prefixes = {prefix for prefix in MODEL_PREFIXES
                 if any(key.startswith(prefix) for key in declared)}
     assert prefixes == set(MODEL_PARAMETERS.get(name, ())), name
+
+
+@pytest.mark.graph
+def test_the_parameter_reference_is_what_the_nodes_declare():
+    """docs/parameters.md is generated from the nodes; regenerate it when a declaration changes."""
+    from furuta_ros.tools.paramdoc import reference
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'docs',
+                        'parameters.md')
+    with open(path, encoding='utf-8') as handle:
+        assert handle.read() == reference(), (
+            'docs/parameters.md is stale: python -m furuta_ros.tools.paramdoc > '
+            'docs/parameters.md')
 
 
 def test_a_spec_of_explicit_values_needs_no_file(tmp_path):
