@@ -35,9 +35,10 @@ def prepare(name: str, tmp: str):
         from sensor_msgs.msg import JointState
 
         from ..bag.writer import BagWriter
+        from ..core.contract import STATE_TOPIC, TOPIC_TYPES
         writer = BagWriter(os.path.join(tmp, 'replayed'))
-        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
-        writer.write('/joint_states', serialize_message(JointState()), 1)
+        writer.add_topic(STATE_TOPIC, TOPIC_TYPES[STATE_TOPIC])
+        writer.write(STATE_TOPIC, serialize_message(JointState()), 1)
         writer.close()
 
 
