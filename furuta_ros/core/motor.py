@@ -102,9 +102,11 @@ class Winding:
     :meth:`drive` integrates the current with the plant it turns, one RK4 over the state
     (q0, q1, dq0, dq1, i): the back-EMF couples the two faster than a step. On the robot the
     back-EMF alone would stop the arm in J R / (Kc Ke r^2) = 0.7 ms, and with the winding's
-    30 ms the arm and the current ring at sqrt(R / (L tau_m)) = 215 rad/s with a damping ratio
-    of 0.08 (docs/hardware.md); holding w over a step instead (:meth:`step`) would change
-    that resonance's damping several-fold at a 0.5 ms step. :meth:`step` is exact while the
+    30 ms the arm and the current ring at the fast pole of observer.linear_model, 367 rad/s
+    (58 Hz) with a damping ratio of 0.05 (the pendulum's inertia, reduced at that frequency,
+    leaves a - c^2 / d of the arm's; test_observer.py checks the ringing against the pole);
+    holding w over a step instead (:meth:`step`) takes several times too little damping out
+    of that resonance at a 0.5 ms step. :meth:`step` is exact while the
     arm is still (a hand holds it). With L = 0 the torque is the steady state's
     (MotorParams.torque_at). Zero duty coasts: the robot's DRV8871 bridge (upstream's
     robot/hardware/README.md, line 11) leaves the motor open with both inputs low, so no

@@ -269,7 +269,7 @@ class ExchangeLoop:
                 raise LinkError(f'no answer to RESET within {self.settings.link_timeout_s:g} s:'
                                 f' {self.client.last_error}')
         self._settle_velocity_filter()
-        self._restart_observer()
+        self.estimator.restart()
 
     def _settle_velocity_filter(self):
         """
@@ -322,7 +322,7 @@ class ExchangeLoop:
         self.link = SerialLink(self.settings.port, self.settings.baud)
         self.client = DeviceClient(self.link, self.settings.answer_timeout_s)
         self._last_answer_s = time.monotonic()
-        self._restart_observer()
+        self.estimator.restart()
 
     def _close_port(self):
         if self.client is not None:
@@ -404,16 +404,12 @@ class ExchangeLoop:
         self.supervisor.observe(state, measured_ns * 1e-9, applied)
         if closed and self.supervisor.gate is not None:
             # Until now a hand may have held the pendulum, against the observer's model.
-            self._restart_observer()
+            self.estimator.restart()
         if self.active:
             self.published += 1
             self._measured_ns[self.published] = measured_ns
             self._measured_ns.pop(self.published - 64, None)
             self.send(('state', self.published, time.time_ns()) + state + (applied,))
-
-    def _restart_observer(self):
-        """Start the estimate again from the next answer (after a RESET or a lost answer)."""
-        self.estimator.restart()
 
     def _exchange_failed(self):
         self.send(('warn', f'exchange failed: {self.client.last_error}'))
