@@ -17,7 +17,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from furuta_ros.core.batch import BatchDualANN, BatchLQR, BatchPlants  # noqa: E402
+from furuta_ros.core.batch import BatchPlants  # noqa: E402
 from furuta_ros.core.batch import draw_plants, simulate_batch  # noqa: E402
 from furuta_ros.core.controllers import load_controller  # noqa: E402
 from furuta_ros.core.plant import PlantParams  # noqa: E402
@@ -37,9 +37,8 @@ def main():
     figures = {}
     for name in ('lqr', 'dual_ann'):
         single = load_controller(name, 1e-3, plant=nominal, max_torque_nm=4.0)
-        batched = BatchLQR(single.gain) if name == 'lqr' else BatchDualANN(single)
         tic = time.perf_counter()
-        batch = simulate_batch(BatchPlants.of(plants), batched, x0, 10000, 1e-3, 4.0)
+        batch = simulate_batch(BatchPlants.of(plants), single, x0, 10000, 1e-3, 4.0)
         batch_s = time.perf_counter() - tic
         tic = time.perf_counter()
         for plant in plants[:args.single]:

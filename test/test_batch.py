@@ -3,7 +3,8 @@
 from dataclasses import replace
 import math
 
-from furuta_ros.core.batch import BatchPlants, draw_plants, rk4_step_batch, simulate_lqr_batch
+from furuta_ros.core.batch import BatchConditions, BatchPlants, draw_plants, simulate_batch
+from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.controllers.lqr import LQR
 from furuta_ros.core.plant import FrictionParams, PlantParams, rk4_step
 from furuta_ros.core.simulate import Scenario, simulate
@@ -36,7 +37,7 @@ def test_one_batched_step_is_the_single_step_for_each_plant():
     rng = np.random.default_rng(1)
     x = rng.normal(0.0, 1.0, (16, 4))
     tau0, tau1 = rng.normal(0.0, 1.0, 16), rng.normal(0.0, 0.1, 16)
-    batched = rk4_step_batch(BatchPlants.of(plants), x, tau0, tau1, 1e-3)
+    batched = np.stack(rk4_step(BatchPlants.of(plants), tuple(x.T), tau0, tau1, 1e-3), axis=1)
     for i, plant in enumerate(plants):
         single = rk4_step(plant, tuple(x[i]), tau0[i], tau1[i], 1e-3)
         assert batched[i] == pytest.approx(single, rel=1e-12, abs=1e-15)
@@ -49,8 +50,8 @@ def test_batched_lqr_runs_equal_the_single_run_simulator():
     x0 = np.column_stack((np.zeros(8), np.radians(rng.uniform(-30.0, 30.0, 8)),
                           np.zeros(8), np.zeros(8)))
     controller = LQR(1e-3, NOMINAL, max_torque_nm=4.0)
-    batch = simulate_lqr_batch(BatchPlants.of(plants), controller.gain, x0, 2000, 1e-3,
-                               max_torque_nm=4.0, record=True)
+    batch = simulate_batch(BatchPlants.of(plants), controller, x0, 2000, 1e-3,
+                           max_torque_nm=4.0, record=True)
     assert_runs_equal(batch, plants, controller, x0, 2.0)
 
 
@@ -64,14 +65,12 @@ def test_coulomb_friction_is_refused_for_now():
 @pytest.mark.simulation
 @pytest.mark.parametrize('init', ['zero', 'random'])
 def test_batched_dual_ann_runs_equal_the_single_run_simulator(init):
-    from furuta_ros.core.batch import BatchDualANN, simulate_batch
-    from furuta_ros.core.controllers import load_controller
     plants = drawn_plants(6, seed=4)
     rng = np.random.default_rng(5)
     x0 = np.column_stack((np.zeros(6), np.radians(rng.uniform(-30.0, 30.0, 6)),
                           np.zeros(6), np.zeros(6)))
     single = load_controller('dual_ann', 1e-3, max_torque_nm=4.0, init=init)
-    batch = simulate_batch(BatchPlants.of(plants), BatchDualANN(single), x0, 2000, 1e-3,
+    batch = simulate_batch(BatchPlants.of(plants), single, x0, 2000, 1e-3,
                            max_torque_nm=4.0, record=True)
     assert_runs_equal(batch, plants, single, x0, 2.0)
 
@@ -85,30 +84,26 @@ def test_batched_dual_ann_runs_equal_the_single_run_simulator(init):
     ('moreno', {'arm_rate_weight': 0.5, 'torque_scale': 1.5}), ('sicard', {'torque_scale': 2.0}),
     ('lqr', {'torque_scale': 0.9})])
 def test_every_batched_controller_runs_as_the_single_one(name, overrides):
-    from furuta_ros.core.batch import batched, simulate_batch
-    from furuta_ros.core.controllers import load_controller
     plants = drawn_plants(4, seed=6)
     rng = np.random.default_rng(7)
     x0 = np.column_stack((np.zeros(4), np.radians(rng.uniform(-30.0, 30.0, 4)),
                           np.zeros(4), np.zeros(4)))
     single = load_controller(name, 1e-3, plant=NOMINAL, max_torque_nm=4.0, **overrides)
-    batch = simulate_batch(BatchPlants.of(plants), batched(single), x0, 2000, 1e-3,
+    batch = simulate_batch(BatchPlants.of(plants), single, x0, 2000, 1e-3,
                            max_torque_nm=4.0, record=True)
     assert_runs_equal(batch, plants, single, x0, 2.0)
 
 
-def test_a_controller_without_a_batched_form_is_refused():
-    from furuta_ros.core.batch import batched
+def test_a_controller_that_takes_one_run_at_a_time_is_refused():
     from furuta_ros.core.controllers.swingup import EnergySwingUp
     with pytest.raises(TypeError, match='EnergySwingUp'):
-        batched(EnergySwingUp(1e-3, NOMINAL))
+        simulate_batch(BatchPlants.of(drawn_plants(2)), EnergySwingUp(1e-3, NOMINAL),
+                       np.zeros((2, 4)), 10, 1e-3)
 
 
 @pytest.mark.simulation
 def test_delay_noise_and_pulses_are_the_single_runs_too():
     """Per-run delays of 0-3 periods, sensor noise, a pulse of its own: run for run equal."""
-    from furuta_ros.core.batch import BatchConditions, BatchDualANN, simulate_batch
-    from furuta_ros.core.controllers import load_controller
     from furuta_ros.core.simulate import Pulse
     plants = drawn_plants(4, seed=6)
     x0 = np.tile([0.0, math.radians(30.0), 0.0, 0.0], (4, 1))
@@ -117,7 +112,7 @@ def test_delay_noise_and_pulses_are_the_single_runs_too():
                                  pulse_start_s=np.array([0.5, 0.7, 1.0, 1.2]),
                                  pulse_torque_nm=np.array([0.5, -0.3, 0.0, 0.4]))
     single = load_controller('dual_ann', 1e-3, max_torque_nm=4.0)
-    batch = simulate_batch(BatchPlants.of(plants), BatchDualANN(single), x0, 2000, 1e-3, 4.0,
+    batch = simulate_batch(BatchPlants.of(plants), single, x0, 2000, 1e-3, 4.0,
                            record=True, conditions=conditions)
 
     def scenario(i):
@@ -127,6 +122,25 @@ def test_delay_noise_and_pulses_are_the_single_runs_too():
                         sensor_noise_std=std)
     assert_runs_equal(batch, plants, single, x0, 2.0, scenario)
     assert np.any(batch['noise'])  # the noise was there
+
+
+def test_a_run_whose_torque_is_not_finite_gets_zero_and_the_others_go_on():
+    controller = load_controller('dual_ann', 1e-3, max_torque_nm=4.0)
+    controller.reset(runs=3)
+    q1 = np.array([0.1, np.nan, -0.1])
+    torque = controller.step(0.0, np.zeros(3), q1, np.zeros(3), np.zeros(3))
+    assert torque[1] == 0.0 and np.all(np.isfinite(torque))
+    assert torque[0] == pytest.approx(-torque[2]) and torque[0] != 0.0
+    assert controller.recoveries == 1
+
+
+def test_one_run_is_the_scalar_path_and_n_runs_the_array_path():
+    controller = load_controller('moreno', 1e-3)
+    controller.reset()
+    assert isinstance(controller.step(0.0, 0.0, 0.1, 0.0, 0.0), float)
+    controller.reset(runs=2)
+    assert controller.step(0.0, np.zeros(2), np.full(2, 0.1), np.zeros(2), np.zeros(2)).shape \
+        == (2,)
 
 
 def test_a_scenario_draws_its_noise_from_its_seed():
@@ -142,7 +156,7 @@ def test_the_batched_metrics_are_the_single_runs():
     plants = drawn_plants(3, seed=8)
     x0 = np.tile([0.0, math.radians(30.0), 0.0, 0.0], (3, 1))
     controller = LQR(1e-3, NOMINAL, max_torque_nm=4.0)
-    batch = simulate_lqr_batch(BatchPlants.of(plants), controller.gain, x0, 5000, 1e-3, 4.0)
+    batch = simulate_batch(BatchPlants.of(plants), controller, x0, 5000, 1e-3, 4.0)
     for i, plant in enumerate(plants):
         run = simulate(plant, controller, Scenario(duration_s=5.0))
         metrics = paper_metrics(run.t, run.q0, run.q1, run.u)

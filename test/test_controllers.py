@@ -3,9 +3,10 @@
 import math
 import time
 
+from furuta_ros.core.arith import leak_factor
 from furuta_ros.core.controllers import CONTROLLER_TYPES, load_controller, make_controller
 from furuta_ros.core.controllers.lqr import solve_care
-from furuta_ros.core.controllers.neural import leak_factor, TwoLayerNN
+from furuta_ros.core.controllers.neural import TwoLayerNN
 from furuta_ros.core.params import ParameterError
 from furuta_ros.core.plant import linearize_upright, plant_reading_file, PlantParams
 from furuta_ros.core.simulate import Scenario, simulate

@@ -23,7 +23,6 @@ import time
 import numpy as np
 
 from ..core.batch import BatchConditions, BatchPlants, draw_plants, simulate_batch
-from ..core.batch import batched as batched_form
 from ..core.controllers import CONTROLLER_TYPES, load_controller
 from ..core.plant import PlantParams
 
@@ -46,10 +45,9 @@ def _success_rate(result):
         return float(np.mean(result['max_abs_q1'] < math.pi / 2))
 
 
-def batched(name, plant, max_torque_nm=4.0):
-    """Return (single-run controller, its batched form) of ``name``, at 4 N m by default."""
-    single = load_controller(name, 1e-3, plant=plant, max_torque_nm=max_torque_nm)
-    return single, batched_form(single)
+def controller_of(name, plant, max_torque_nm=4.0):
+    """Return the controller ``name`` at 1 kHz, limited to 4 N m by default."""
+    return load_controller(name, 1e-3, plant=plant, max_torque_nm=max_torque_nm)
 
 
 def _distribution(values):
@@ -72,14 +70,14 @@ def run_robustness(out_dir, runs=1000, seed=0, duration_s=10.0, controllers=CONT
     steps = int(round(duration_s * 1000))
     summary, raw = {}, {}
     for name in controllers:
-        _, controller = batched(name, nominal)
+        controller = controller_of(name, nominal)
         tic = time.perf_counter()
         result = simulate_batch(plants, controller, x0, steps, 1e-3, 4.0, conditions=conditions)
         took = time.perf_counter() - tic
         success = result['max_abs_q1'] < math.pi / 2
         raw[name] = result
         without_pulse = replace(conditions, pulse_start_s=None, pulse_torque_nm=None)
-        _, unlimited = batched(name, nominal, max_torque_nm=math.inf)
+        unlimited = controller_of(name, nominal, max_torque_nm=math.inf)
         # Without a limit an unstable run grows until it overflows: fallen, not a fault.
         with np.errstate(over='ignore', invalid='ignore'):
             unlimited_result = simulate_batch(plants, unlimited, x0, steps, 1e-3, math.inf,

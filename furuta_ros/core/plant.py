@@ -230,6 +230,8 @@ def _smooth_step(x, x0, h0, x1, h1):
 
 
 def _joint_friction(v, viscous, static, dynamic, v_s):
+    if not (static or dynamic):  # viscous only: also a run axis (core.batch) takes this path
+        return -viscous * v
     speed = abs(v)
     if speed <= v_s:
         coulomb = _smooth_step(v, -v_s, -static, v_s, static)
@@ -275,11 +277,14 @@ def rk4_step(p, x, tau0, tau1, dt_s, substeps=1):
     """
     Advance ``x`` by ``dt_s`` under constant torques (zero-order hold), RK4 with ``substeps``.
 
+    Plain arithmetic: ``x``, the torques and ``p.k`` may be floats (one run) or (N,) arrays of
+    N runs (core.batch.BatchPlants: per-run constants and viscous friction).
+
     :return: the new state tuple (q0, q1, dq0, dq1).
     """
     k = p.k
     friction = p.friction
-    sin, cos = math.sin, math.cos
+    sin, cos = (np.sin, np.cos) if isinstance(x[1], np.ndarray) else (math.sin, math.cos)
     h = dt_s / substeps
     q0, q1, v0, v1 = x
     for _ in range(substeps):
@@ -306,10 +311,11 @@ def rk4_step(p, x, tau0, tau1, dt_s, substeps=1):
             t0, t1 = tau0 + f0, tau1 + f1
         d0, d1 = accelerations_sc(k, sin(q1d), cos(q1d), v0d, v1d, t0, t1)
         sixth = h / 6.0
-        q0 += sixth * (v0 + 2.0 * (v0b + v0c) + v0d)
-        q1 += sixth * (v1 + 2.0 * (v1b + v1c) + v1d)
-        v0 += sixth * (a0 + 2.0 * (b0 + c0) + d0)
-        v1 += sixth * (a1 + 2.0 * (b1 + c1) + d1)
+        # Not +=: on arrays that would write into the caller's state.
+        q0 = q0 + sixth * (v0 + 2.0 * (v0b + v0c) + v0d)
+        q1 = q1 + sixth * (v1 + 2.0 * (v1b + v1c) + v1d)
+        v0 = v0 + sixth * (a0 + 2.0 * (b0 + c0) + d0)
+        v1 = v1 + sixth * (a1 + 2.0 * (b1 + c1) + d1)
     return (q0, q1, v0, v1)
 
 

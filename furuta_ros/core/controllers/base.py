@@ -1,11 +1,11 @@
 """The interface every controller of the project implements."""
 
 import math
+from typing import Optional
 
+import numpy as np
 
-def sign(value):
-    """Return -1, 0 or +1 as the sign function of eqs. (41) and (48) does; 0 at 0."""
-    return 1.0 if value > 0.0 else (-1.0 if value < 0.0 else 0.0)
+from ..arith import Runs, SCALAR
 
 
 class Controller:
@@ -19,13 +19,19 @@ class Controller:
     the internal signals named by ``signal_names`` (for the controller-internals topic and the
     analysis), as a list of floats.
 
-    Subclasses implement ``_reset()`` and ``_compute(dt_s, q0, q1, dq0, dq1) -> torque``.
+    Subclasses implement ``_reset()`` and ``_compute(dt_s, q0, q1, dq0, dq1) -> torque``, in
+    arithmetic and ``self.ops`` (core.arith) only, so that one law serves one run and N runs at
+    once: after ``reset(runs=N)`` the measurements, the torque and the signals are (N,) arrays
+    (core.batch runs them so). A controller that cannot (``runs_supported = False``) refuses.
 
     The step is guarded: the e-modification bounds the weights for every finite input (the
     exact integration of :mod:`.neural`), but a product of finite inputs can still overflow. A
     step whose torque or signals (which hold the weight norms and every internal state) are not
-    finite returns 0 N*m and resets the controller to its initial state; ``recoveries`` counts
-    those steps and ``last_recovery`` says what was not finite, for the node to report.
+    finite (or so large that their sum overflows) returns 0 N*m and resets the controller to
+    its initial state; ``recoveries`` counts those steps and ``last_recovery`` says what was not
+    finite, for the node to report. Over N runs, a run whose torque is not finite gets 0 N*m and
+    ``recoveries`` counts those runs' steps; its state is not reset (a study counts it as a
+    failed run).
 
     :param dt_s: the nominal control period; used when two stamps do not give a valid period.
     :param max_torque_nm: symmetric saturation of the output (``inf``: none).
@@ -40,6 +46,7 @@ class Controller:
     signal_names = ()
     # Constructor keyword -> attribute path of a gain that may change while running.
     tunable = {}
+    runs_supported = True
 
     def __init__(self, dt_s, max_torque_nm=math.inf, torque_scale=1.0):
         if not dt_s > 0.0:
@@ -55,8 +62,12 @@ class Controller:
         self.last_recovery = None
         self.reset()
 
-    def reset(self):
-        """Restore the state the controller had when it was built."""
+    def reset(self, runs: Optional[int] = None) -> None:
+        """Restore the state the controller had when it was built, for one run or ``runs``."""
+        if runs is not None and not self.runs_supported:
+            raise TypeError(f'{type(self).__name__} runs one run at a time')
+        self.ops = SCALAR if runs is None else Runs(runs)
+        self.runs = runs
         self._last_t_s = None
         self.signals = [0.0] * len(self.signal_names)
         self._reset()
@@ -73,7 +84,10 @@ class Controller:
     def step(self, t_s: float, q0: float, q1: float, dq0: float, dq1: float) -> float:
         """Return the saturated arm torque in N*m for the measurement at ``t_s``."""
         torque = self.torque_scale * self._compute(self._period(t_s), q0, q1, dq0, dq1)
-        if not (math.isfinite(torque) and all(map(math.isfinite, self.signals))):
+        if self.runs is not None:
+            return self._step_runs(torque)
+        # One sum for all: it is not finite if any term is not (or their sum overflows).
+        if not math.isfinite(torque + sum(self.signals)):
             return self._recover(torque)
         limit = self.max_torque_nm
         if torque > limit:
@@ -81,6 +95,15 @@ class Controller:
         if torque < -limit:
             return -limit
         return torque
+
+    def _step_runs(self, torque):
+        torque = np.broadcast_to(torque, (self.runs,))
+        finite = np.isfinite(torque)
+        if not finite.all():
+            self.recoveries += int(np.count_nonzero(~finite))
+            self.last_recovery = f'{self.name}: non-finite torque in some runs: 0 N*m there'
+            torque = np.where(finite, torque, 0.0)
+        return np.clip(torque, -self.max_torque_nm, self.max_torque_nm)
 
     def _recover(self, torque):
         bad = [name for name, value in zip(self.signal_names, self.signals)

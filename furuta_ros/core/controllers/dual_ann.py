@@ -33,7 +33,7 @@ Variants: ``corrective='tanh'`` is the paper's controller; ``'sign'`` replaces U
 from collections import deque
 import math
 
-from .base import Controller, sign
+from .base import Controller
 from .neural import CorrectiveNN, TwoLayerNN
 
 SIGN_CONVENTIONS = {'corrected': -1.0, 'printed': 1.0}
@@ -99,18 +99,19 @@ class DualANN(Controller):
         super().__init__(dt_s, max_torque_nm, torque_scale)
 
     def _reset(self):
-        self.shl.reset()
-        self.cor.reset()
+        self.shl.reset(self.ops)
+        self.cor.reset(self.ops)
         self._e1_line = deque(maxlen=self.delay_samples + 1)
         self._last_dq0 = None
-        self._ddq0_hat = 0.0
+        self._ddq0_hat = self.ops.full(0.0)
 
     def _arm_acceleration(self, dt_s, dq0):
         last, self._last_dq0 = self._last_dq0, dq0
         if last is None:
             return self._ddq0_hat
         raw = (dq0 - last) / dt_s
-        self._ddq0_hat += dt_s / (self.accel_filter_tau_s + dt_s) * (raw - self._ddq0_hat)
+        self._ddq0_hat = (self._ddq0_hat
+                          + dt_s / (self.accel_filter_tau_s + dt_s) * (raw - self._ddq0_hat))
         return self._ddq0_hat
 
     def set_arm_reference(self, q0_d, dq0_d=0.0):
@@ -129,13 +130,13 @@ class DualANN(Controller):
         r = (self.arm_rate_weight * de0 + de1 + self.lam * e1
              + self.arm_lambda * (self.arm_setpoint - q0))
         r_e = de1 + self.delta * e1
-        x = (e1, de1, e1_delay, de0, dde0)
+        x = self.ops.inputs((e1, de1, e1_delay, de0, dde0))
         nn = self.shl.output(x)
         u_star = nn + self.kv * r
         if self.corrective == 'tanh':
             u_cor = self.cor.output(e1, de1)
         elif self.corrective == 'sign':
-            u_cor = self.sign_gain * sign(r)
+            u_cor = self.sign_gain * self.ops.sign(r)
         else:
             u_cor = 0.0
         u = self.output_sign * (u_star + u_cor)

@@ -16,19 +16,9 @@ at the controller rate; unlike Euler it keeps the bound the e-modification gives
 make the discrete weights diverge.
 """
 
-import math
-from operator import mul
-
 import numpy as np
 
-_LOGIT_CLIP = 60.0  # exp(60) is finite; beyond it the logistic is 0 or 1 to double precision.
-
-
-def leak_factor(a):
-    """Return ``phi(a) = (1 - exp(-a)) / a`` for a >= 0 (1 at a = 0)."""
-    if a < 1e-12:
-        return 1.0
-    return -math.expm1(-a) / a
+from ..arith import SCALAR
 
 
 def initial_weights(n_inputs, n_hidden, init='zero', seed=0, scale=0.1):
@@ -56,9 +46,10 @@ class TwoLayerNN:
     ``sigma' = diag(sigma (1 - sigma))`` is the Jacobian (47). With k = 0 the same law is
     back-propagation of the output error r through the network (the Sicard baseline).
 
-    The weights are plain Python lists (``V`` by hidden neuron): at these sizes (5 x 7) list
+    ``ops`` (core.arith) holds the weights' form: SCALAR (one run, Python lists: at 5 x 7 list
     arithmetic is three times faster than numpy's per-call overhead, and the 1 kHz loop is what
-    the speed target is about. ``v`` and ``w`` give numpy copies.
+    the speed target is about) or Runs (N runs, arrays with a run axis). ``v`` and ``w`` give
+    numpy copies.
     """
 
     def __init__(self, n_inputs, n_hidden, f_w, f_v, k, init='zero', seed=0, scale=0.1):
@@ -71,50 +62,44 @@ class TwoLayerNN:
         self._init = (init, seed, scale)
         self.reset()
 
-    def reset(self):
-        """Restore the initial weights."""
-        v, w = initial_weights(self.n_inputs, self.n_hidden, *self._init)
-        self._v = [list(map(float, column)) for column in v.T]
-        self._w = list(map(float, w))
-        self.sigma = [0.5] * self.n_hidden
+    def reset(self, ops=SCALAR):
+        """Restore the initial weights, for one run (SCALAR) or every run of a Runs."""
+        self.ops = ops
+        self._v, self._w = ops.weights(*initial_weights(self.n_inputs, self.n_hidden,
+                                                        *self._init))
+        self.sigma = None
 
     @property
     def v(self):
-        """Input weights V-hat as an (n_inputs, n_hidden) array (a copy)."""
-        return np.array(self._v).T
+        """Input weights V-hat (n_inputs, n_hidden), (N, n_inputs, n_hidden) for runs (a copy)."""
+        return np.swapaxes(np.array(self._v), -1, -2)
 
     @property
     def w(self):
-        """Output weights W-hat as an (n_hidden,) array (a copy)."""
+        """Output weights W-hat as an (n_hidden,) array, (N, n_hidden) for runs (a copy)."""
         return np.array(self._w)
 
     def output(self, x):
-        """Return ``W^T sigma(V^T x)`` for a sequence x and keep sigma for the update."""
-        exp = math.exp
-        sigma = []
-        for column in self._v:
-            z = sum(map(mul, x, column))
-            z = _LOGIT_CLIP if z > _LOGIT_CLIP else (-_LOGIT_CLIP if z < -_LOGIT_CLIP else z)
-            sigma.append(1.0 / (1.0 + exp(-z)))
-        self.sigma = sigma
-        return sum(map(mul, self._w, sigma))
+        """Return ``W^T sigma(V^T x)`` for the regressor x and keep sigma for the update."""
+        ops = self.ops
+        self.sigma = sigma = ops.hidden(self._v, x)
+        return ops.dot(self._w, sigma)
 
     def adapt(self, x, r, dt_s):
         """Advance the weights one period under law (25), signals held (see module doc)."""
-        sigma, w = self.sigma, self._w
+        ops, sigma, w = self.ops, self.sigma, self._w
         leak = self.k * abs(r)
+        leak_factor = ops.leak_factor
         gain_v = leak_factor(self.f_v * leak * dt_s) * dt_s * self.f_v
         gain_w = leak_factor(self.f_w * leak * dt_s) * dt_s * self.f_w
         keep_v, keep_w = 1.0 - gain_v * leak, 1.0 - gain_w * leak
-        self._v = [[keep_v * vi + g * xi for vi, xi in zip(column, x)]
-                   for column, g in zip(self._v, [gain_v * r * wj * sj * (1.0 - sj)
-                                                  for wj, sj in zip(w, sigma)])]
-        self._w = [keep_w * wj + gain_w * r * sj for wj, sj in zip(w, sigma)]
+        self._v = ops.decay_add_outer(keep_v, self._v, ops.backpropagated(gain_v * r, w, sigma),
+                                      x)
+        self._w = ops.decay_add(keep_w, w, gain_w * r, sigma)
 
     def norms(self):
         """Return the Frobenius norms of W and V."""
-        hypot = math.hypot
-        return hypot(*self._w), hypot(*[hypot(*column) for column in self._v])
+        return self.ops.norm(self._w), self.ops.frobenius(self._v)
 
 
 class CorrectiveNN:
@@ -133,15 +118,16 @@ class CorrectiveNN:
         self._initial = (float(b0), tuple(float(a) for a in alpha0))
         self.reset()
 
-    def reset(self):
-        """Restore the initial B and alpha."""
-        self.b = self._initial[0]
-        self.alpha = list(self._initial[1])
-        self.z = 0.0
+    def reset(self, ops=SCALAR):
+        """Restore the initial B and alpha, for one run (SCALAR) or every run of a Runs."""
+        self.ops = ops
+        self.b = ops.full(self._initial[0])
+        self.alpha = [ops.full(a) for a in self._initial[1]]
+        self.z = ops.full(0.0)
 
     def output(self, e1, de1):
         """Return ``B tanh(alpha^T [e1, de1])`` and keep Z for the update."""
-        self.z = math.tanh(self.alpha[0] * e1 + self.alpha[1] * de1)
+        self.z = self.ops.tanh(self.alpha[0] * e1 + self.alpha[1] * de1)
         return self.b * self.z
 
     def adapt(self, e1, de1, r_e, dt_s):
@@ -150,8 +136,8 @@ class CorrectiveNN:
         drive = r_e * self.b * (1.0 - z * z)
         leak = self.k_alpha * abs(r_e)
         alpha_bar0 = self.p / (abs(e1) + self.eps)
-        gain = leak_factor(self.f_alpha * leak * dt_s) * dt_s * self.f_alpha
+        gain = self.ops.leak_factor(self.f_alpha * leak * dt_s) * dt_s * self.f_alpha
         a0, a1 = self.alpha
         self.alpha = [a0 + gain * (e1 * drive + leak * (alpha_bar0 - a0)),
                       a1 + gain * (de1 * drive + leak * (1.0 - a1))]
-        self.b += dt_s * self.f_b * z * r_e
+        self.b = self.b + dt_s * self.f_b * z * r_e

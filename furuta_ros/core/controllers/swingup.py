@@ -89,6 +89,7 @@ class EnergySwingUp(Controller):
     """Astrom-Furuta energy control of the pendulum through the arm (module docstring)."""
 
     name = 'swingup'
+    runs_supported = False  # its branches and its model's friction take one run
     signal_names = ('energy', 'arm_acceleration', 'u')
     tunable = {'k_energy': 'k_energy', 'max_arm_acceleration': 'max_arm_acceleration',
                'arm_kp': 'arm_kp', 'arm_kd': 'arm_kd', 'arm_rate_servo': 'arm_rate_servo'}
@@ -137,6 +138,7 @@ class SwingUpCatch(Controller):
     """Swing up, catch with a balance controller, swing up again after a fall (hysteresis)."""
 
     name = 'swingup_catch'
+    runs_supported = False
 
     def __init__(self, swing, balance, catch_rad=math.radians(20.0),
                  release_rad=math.radians(45.0), catch_energy=0.1, max_torque_nm=math.inf):

@@ -1,0 +1,177 @@
+"""
+The elementary operations of the laws, for one run (floats) or for a run axis (numpy arrays).
+
+Every control law (``core.controllers``) and the plant's step (``core.plant.rk4_step``) is
+written once, in plain arithmetic over values that are floats for a single run and (N,) arrays
+for N runs at once (``core.batch``). Arithmetic, ``abs`` and comparisons with constants work on
+both; what does not (the elementary functions, the sign, the network's vector algebra) is here,
+twice: ``SCALAR`` on floats and Python lists, the 1 kHz path, where a list of seven floats is
+three times faster than numpy's per-call overhead; ``Runs(n)`` on arrays with a leading run
+axis. Neither holds a law: each function is one step of linear algebra or one elementary
+function, and test/test_batch.py checks that both give the same numbers run for run.
+
+The network's weights are held as ``V`` by hidden neuron and ``W``: for ``SCALAR`` a list of H
+lists of n floats and a list of H floats; for ``Runs`` arrays (N, H, n) and (N, H).
+"""
+
+import math
+from operator import mul
+from typing import Sequence
+
+import numpy as np
+
+LOGIT_CLIP = 60.0  # exp(60) is finite; beyond it the logistic is 0 or 1 to double precision.
+
+
+def sign(value: float) -> float:
+    """Return -1, 0 or +1 as the sign function of eqs. (41) and (48) does; 0 at 0."""
+    return 1.0 if value > 0.0 else (-1.0 if value < 0.0 else 0.0)
+
+
+def leak_factor(a: float) -> float:
+    """Return ``phi(a) = (1 - exp(-a)) / a`` for a >= 0 (1 at a = 0)."""
+    if a < 1e-12:
+        return 1.0
+    return -math.expm1(-a) / a
+
+
+class _Scalar:
+    """One run: floats, and the network's weights as Python lists."""
+
+    runs = None
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    tanh = staticmethod(math.tanh)
+    sign = staticmethod(sign)
+    leak_factor = staticmethod(leak_factor)
+
+    @staticmethod
+    def full(value: float) -> float:
+        """Return a per-run state variable that starts at ``value``."""
+        return float(value)
+
+    @staticmethod
+    def weights(v: np.ndarray, w: np.ndarray):
+        """Return the network's (V by hidden neuron, W) from V (n, H) and W (H,)."""
+        return [list(map(float, column)) for column in v.T], list(map(float, w))
+
+    @staticmethod
+    def inputs(x: Sequence[float]) -> Sequence[float]:
+        """Return the regressor as the network takes it."""
+        return x
+
+    @staticmethod
+    def hidden(v, x):
+        """Return sigma(V^T x), the logits clipped to +-LOGIT_CLIP."""
+        exp, clip = math.exp, LOGIT_CLIP
+        sigma = []
+        for column in v:  # a loop: faster than comprehensions at this size
+            z = sum(map(mul, x, column))
+            sigma.append(1.0 / (1.0 + exp(-(clip if z > clip else (-clip if z < -clip else z)))))
+        return sigma
+
+    @staticmethod
+    def dot(w, sigma) -> float:
+        """Return W^T sigma."""
+        return sum(map(mul, w, sigma))
+
+    @staticmethod
+    def backpropagated(coefficient, w, sigma):
+        """Return ``coefficient * W_j sigma_j (1 - sigma_j)`` for each hidden neuron j."""
+        return [coefficient * wj * sj * (1.0 - sj) for wj, sj in zip(w, sigma)]
+
+    @staticmethod
+    def decay_add_outer(keep, v, g, x):
+        """Return ``keep V + g x^T`` (by hidden neuron: ``keep V_j + g_j x``)."""
+        return [[keep * vi + gj * xi for vi, xi in zip(column, x)]
+                for column, gj in zip(v, g)]
+
+    @staticmethod
+    def decay_add(keep, w, coefficient, sigma):
+        """Return ``keep W + coefficient sigma``."""
+        return [keep * wj + coefficient * sj for wj, sj in zip(w, sigma)]
+
+    @staticmethod
+    def norm(w) -> float:
+        """Return the Euclidean norm of W."""
+        return math.hypot(*w)
+
+    @staticmethod
+    def frobenius(v) -> float:
+        """Return the Frobenius norm of V."""
+        hypot = math.hypot
+        return hypot(*[hypot(*column) for column in v])
+
+
+SCALAR = _Scalar()
+
+
+class Runs:
+    """N runs: (N,) arrays, and the network's weights as (N, H, n) and (N, H) arrays."""
+
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    tanh = staticmethod(np.tanh)
+    sign = staticmethod(np.sign)
+
+    def __init__(self, runs: int):
+        if runs < 1:
+            raise ValueError('a batch needs at least one run')
+        self.runs = int(runs)
+
+    @staticmethod
+    def leak_factor(a: np.ndarray) -> np.ndarray:
+        """Return ``leak_factor`` of each element."""
+        small = a < 1e-12
+        safe = np.where(small, 1.0, a)
+        return np.where(small, 1.0, -np.expm1(-safe) / safe)
+
+    def full(self, value: float) -> np.ndarray:
+        """Return a per-run state variable that starts at ``value`` in every run."""
+        return np.full(self.runs, float(value))
+
+    def weights(self, v: np.ndarray, w: np.ndarray):
+        """Return (V (N, H, n), W (N, H)), every run from V (n, H) and W (H,)."""
+        return (np.tile(np.asarray(v, dtype=float).T, (self.runs, 1, 1)),
+                np.tile(np.asarray(w, dtype=float), (self.runs, 1)))
+
+    @staticmethod
+    def inputs(x) -> np.ndarray:
+        """Return the regressor as (N, n); a constant input is broadcast to every run."""
+        return np.stack(np.broadcast_arrays(*x), axis=1)
+
+    @staticmethod
+    def hidden(v, x):
+        """Return sigma(V^T x) (N, H), the logits clipped to +-LOGIT_CLIP."""
+        z = np.clip(np.einsum('nhi,ni->nh', v, x), -LOGIT_CLIP, LOGIT_CLIP)
+        return 1.0 / (1.0 + np.exp(-z))
+
+    @staticmethod
+    def dot(w, sigma):
+        """Return W^T sigma (N,)."""
+        return np.einsum('nh,nh->n', w, sigma)
+
+    @staticmethod
+    def backpropagated(coefficient, w, sigma):
+        """Return ``coefficient * W_j sigma_j (1 - sigma_j)`` (N, H)."""
+        return np.asarray(coefficient)[:, None] * w * sigma * (1.0 - sigma)
+
+    @staticmethod
+    def decay_add_outer(keep, v, g, x):
+        """Return ``keep V + g x^T`` for every run."""
+        return np.asarray(keep)[:, None, None] * v + g[:, :, None] * x[:, None, :]
+
+    @staticmethod
+    def decay_add(keep, w, coefficient, sigma):
+        """Return ``keep W + coefficient sigma`` for every run."""
+        return np.asarray(keep)[:, None] * w + np.asarray(coefficient)[:, None] * sigma
+
+    @staticmethod
+    def norm(w) -> np.ndarray:
+        """Return the Euclidean norm of each run's W."""
+        return np.sqrt(np.einsum('nh,nh->n', w, w))
+
+    @staticmethod
+    def frobenius(v) -> np.ndarray:
+        """Return the Frobenius norm of each run's V."""
+        return np.sqrt(np.einsum('nhi,nhi->n', v, v))
