@@ -19,7 +19,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import qos
-from .runtime import declare, parameter_values, PlantTimeOrigin, reject_undeclared, run_node
+from .runtime import Parameters, PlantTimeOrigin, run_node
 from .runtime import stamp_from_ns
 from ..core.contract import JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD
@@ -35,20 +35,17 @@ class ArmReferenceNode(Node):
 
     def __init__(self):
         super().__init__('arm_reference')
-        names = []
-        for name, default, description in (
-                ('kind', 'sine', f'one of {", ".join(KINDS)}'),
-                ('amplitude_rad', 0.5, 'step size or sine amplitude, rad'),
-                ('frequency_hz', 0.2, 'sine frequency, Hz'),
-                ('start_s', 2.0, 'start, s after the plant time origin'),
-                ('rate_hz', 1000.0, 'samples per second (the control rate)'),
-                ('horizon_s', 3600.0, 'no samples after this, s'),
-                ('lookahead_s', 1.0, 'publish each sample this long before it applies, s'),
-                ('publish_period_s', 0.05, 'how often the schedule is checked, s')):
-            declare(self, name, default, description, read_only=True)
-            names.append(name)
-        reject_undeclared(self)
-        values = parameter_values(self, names)
+        parameters = Parameters(self)
+        parameters.add_all((
+            ('kind', 'sine', f'one of {", ".join(KINDS)}'),
+            ('amplitude_rad', 0.5, 'step size or sine amplitude, rad'),
+            ('frequency_hz', 0.2, 'sine frequency, Hz'),
+            ('start_s', 2.0, 'start, s after the plant time origin'),
+            ('rate_hz', 1000.0, 'samples per second (the control rate)'),
+            ('horizon_s', 3600.0, 'no samples after this, s'),
+            ('lookahead_s', 1.0, 'publish each sample this long before it applies, s'),
+            ('publish_period_s', 0.05, 'how often the schedule is checked, s')))
+        values = parameters.values()
         self.kind = require_choice(values, 'kind', KINDS)
         # Finite ranges (docs/robustness.md): the plausible arm angle, a frequency the 1 kHz
         # loop can follow, and the same times as the disturbance injector's.

@@ -50,7 +50,7 @@ from std_srvs.srv import Trigger
 from . import qos
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .plant_simulator import PEER_CHECK_S
-from .runtime import declare, parameter_values, reject_undeclared, run_node, ThrottledWarnings
+from .runtime import Parameters, run_node, ThrottledWarnings
 from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, InvalidMessage, JOINT_NAMES
 from ..core.contract import ns_from_stamp, REFERENCE_TOPIC, state_from_joint_state, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD, spec_value, SWINGUP_SPECS, TORQUE_LIMIT_MAX_NM
@@ -71,9 +71,7 @@ class ControllerNode(Node):
     def __init__(self):
         super().__init__('controller')
         self._specs = {}
-        self._declare_parameters()
-        reject_undeclared(self)
-        values = parameter_values(self, self._names)
+        values = self._declare_parameters().values()
         self.controller_type = values['controller_type']
         if self.controller_type not in CONTROLLER_TYPES:
             raise ParameterError(f'controller_type {self.controller_type!r} is not one of '
@@ -137,11 +135,8 @@ class ControllerNode(Node):
             f'{", ".join(self.controller.signal_names)}')
 
     def _declare_parameters(self):
-        self._names = []
-
-        def add(name, default, description, read_only=True):
-            self._names.append(name)
-            return declare(self, name, default, description, read_only)
+        parameters = Parameters(self)
+        add = parameters.add
 
         add('controller_type', 'dual_ann', f'one of {", ".join(CONTROLLER_TYPES)}')
         add('mode', 'balance', 'balance (the paper: balance only) or swingup (swing up from '
@@ -182,6 +177,7 @@ class ControllerNode(Node):
         # to every node: the model-based laws do not use it, but it must not be refused.
         for name, value in FRICTION_DEFAULTS.items():
             add(name, value, 'joint friction of the plant model (not used by the laws)')
+        return parameters
 
     def _on_state(self, msg):
         try:

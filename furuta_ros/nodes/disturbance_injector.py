@@ -18,7 +18,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import qos
-from .runtime import declare, parameter_values, PlantTimeOrigin, reject_undeclared, run_node
+from .runtime import Parameters, PlantTimeOrigin, run_node
 from .runtime import stamp_from_ns
 from ..core import disturbance
 from ..core.contract import DISTURBANCE_TOPIC, JOINT_NAMES, STATE_TOPIC
@@ -30,24 +30,21 @@ class DisturbanceInjector(Node):
 
     def __init__(self):
         super().__init__('disturbance_injector')
-        names = []
-        for name, default, description in (
-                ('kind', 'pulse', f'one of {", ".join(disturbance.KINDS)}'),
-                ('joint', 'pendulum_joint', 'arm_joint or pendulum_joint'),
-                ('start_s', 5.0, 'start, s after the plant time origin'),
-                ('torque_nm', 0.5, 'torque of pulse, step and periodic, N m'),
-                ('duration_s', 0.1, 'pulse length, s'),
-                ('period_s', 1.0, 'periodic: time between pulse starts, s'),
-                ('std_nm', 0.05, 'noise: standard deviation, N m'),
-                ('hold_s', 0.01, 'noise: each sample is held this long, s'),
-                ('seed', 0, 'noise: random seed'),
-                ('horizon_s', 3600.0, 'periodic and noise end here, s'),
-                ('lookahead_s', 1.0, 'publish each event this long before it applies, s'),
-                ('publish_period_s', 0.05, 'how often the schedule is checked, s')):
-            declare(self, name, default, description, read_only=True)
-            names.append(name)
-        reject_undeclared(self)
-        values = parameter_values(self, names)
+        parameters = Parameters(self)
+        parameters.add_all((
+            ('kind', 'pulse', f'one of {", ".join(disturbance.KINDS)}'),
+            ('joint', 'pendulum_joint', 'arm_joint or pendulum_joint'),
+            ('start_s', 5.0, 'start, s after the plant time origin'),
+            ('torque_nm', 0.5, 'torque of pulse, step and periodic, N m'),
+            ('duration_s', 0.1, 'pulse length, s'),
+            ('period_s', 1.0, 'periodic: time between pulse starts, s'),
+            ('std_nm', 0.05, 'noise: standard deviation, N m'),
+            ('hold_s', 0.01, 'noise: each sample is held this long, s'),
+            ('seed', 0, 'noise: random seed'),
+            ('horizon_s', 3600.0, 'periodic and noise end here, s'),
+            ('lookahead_s', 1.0, 'publish each event this long before it applies, s'),
+            ('publish_period_s', 0.05, 'how often the schedule is checked, s')))
+        values = parameters.values()
         # Generated as they fall due, not all at start: an hour of 1 ms noise is 3.6 million.
         self._events = disturbance.iter_events_from_parameters(values, values['horizon_s'])
         self._pending = next(self._events, None)

@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from . import qos
-from .runtime import declare, parameter_values, reject_undeclared, run_node, running
+from .runtime import Parameters, run_node, running
 from ..core.contract import JOINT_NAMES
 from ..core.controllers import ARM_ANGLE_MAX_RAD
 from ..core.motor import MotorParams
@@ -63,9 +63,7 @@ class FakeDevice(Node):
 
     def __init__(self):
         super().__init__('fake_device')
-        names = self._declare_parameters()
-        reject_undeclared(self)
-        values = parameter_values(self, names)
+        values = self._declare_parameters().values()
         self.port = values['port']
         if not self.port:
             raise ParameterError('port must be a path for the symlink')
@@ -114,11 +112,8 @@ class FakeDevice(Node):
                 f'emulator pinned to cpu {cpus}')
 
     def _declare_parameters(self):
-        names = []
-
-        def add(name, default, description, read_only=True):
-            declare(self, name, default, description, read_only)
-            names.append(name)
+        parameters = Parameters(self)
+        add = parameters.add
 
         add('port', '/tmp/furuta_fake_device', 'symlink to the pseudo-terminal (the driver opens '
                                                'it as a serial port)')
@@ -151,7 +146,7 @@ class FakeDevice(Node):
             add(name, value, f'plant parameter (default from {PLANT_FILE})')
         for name, value in load_parameters([MOTOR_FILE], 'fake_device').items():
             add(name, value, f'motor parameter (default from {MOTOR_FILE})')
-        return names
+        return parameters
 
     # -- the pseudo-terminal --
     def _open(self):

@@ -37,7 +37,7 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .peers import SolePublisher
-from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
+from .runtime import command_torque, Parameters, run_node
 from .runtime import ThrottledWarnings
 from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, JOINT_NAMES, sec_nanosec
 from ..core.contract import STATE_TOPIC
@@ -86,9 +86,7 @@ class HardwareDriver(LifecycleNode):
         # such a request is refused here, with its reason, and the node runs on.
         self._serve_change_state = self._service_change_state.callback
         self._service_change_state.callback = self._on_change_state
-        names = self._declare_parameters()
-        reject_undeclared(self)
-        values = parameter_values(self, names)
+        values = self._declare_parameters().values()
         self.settings = self._settings(values)
         self.reset_on_configure = values['reset_on_configure']
         self.autostart = values['autostart']
@@ -131,11 +129,8 @@ class HardwareDriver(LifecycleNode):
                 f'{self.settings.motor.inductance_h:g} H')
 
     def _declare_parameters(self):
-        names = []
-
-        def add(name, default, description):
-            declare(self, name, default, description, read_only=True)
-            names.append(name)
+        parameters = Parameters(self)
+        add = parameters.add
 
         add('port', '/dev/ttyACM0', 'serial port of the device (or the fake_device symlink)')
         add('baud', 921600, 'baud rate')
@@ -171,7 +166,7 @@ class HardwareDriver(LifecycleNode):
         for name in ('torque_noise_nm', 'voltage_noise_v'):
             add(f'observer.{name}', getattr(ObserverNoise, name),
                 "the observer's process noise per period (furuta_ros.core.observer)")
-        return names
+        return parameters
 
     @staticmethod
     def _settings(values):

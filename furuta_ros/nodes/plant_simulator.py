@@ -47,7 +47,7 @@ from std_srvs.srv import Trigger
 
 from . import qos
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
-from .runtime import command_torque, declare, parameter_values, reject_undeclared, run_node
+from .runtime import command_torque, Parameters, run_node
 from .runtime import running, spin_until, stamp_from_ns, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
 from ..core.contract import CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, DISTURBANCE_TOPIC
@@ -71,9 +71,7 @@ class PlantSimulator(Node):
 
     def __init__(self):
         super().__init__('plant_simulator')
-        self._declare_parameters()
-        reject_undeclared(self)
-        values = parameter_values(self, self._names)
+        values = self._declare_parameters().values()
         self.params = PlantParams.from_parameters(values)
         self.mode = require_choice(values, 'mode', MODES)
         rate = require_float(values, 'rate_hz', 1.0, 20000.0)
@@ -153,11 +151,8 @@ class PlantSimulator(Node):
     # -- parameters ---------------------------------------------------------------------------
     def _declare_parameters(self):
         plant_defaults = load_parameters([DEFAULT_PLANT_FILE], 'plant_simulator')
-        self._names = []
-
-        def add(name, default, description, read_only=True):
-            declare(self, name, default, description, read_only)
-            self._names.append(name)
+        parameters = Parameters(self)
+        add = parameters.add
 
         add('mode', 'realtime', 'realtime (wall clock, zero-order hold) or lockstep (sim time)')
         add('rate_hz', 1000.0, 'plant loop and /joint_states rate, Hz')
@@ -191,6 +186,7 @@ class PlantSimulator(Node):
         add('motor.enabled', False, 'put a voltage-driven motor between command and arm')
         for name, value in vars(MotorParams()).items():
             add(f'motor.{name}', value, 'the motor, with motor.enabled (config/motor_*.yaml)')
+        return parameters
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_command(self, serialized):

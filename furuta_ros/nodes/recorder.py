@@ -29,7 +29,7 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 
 from . import qos
-from .runtime import declare, parameter_values, reject_undeclared, run_node, running
+from .runtime import Parameters, run_node, running
 from ..bag import layout
 from ..bag.writer import QueuedBagWriter
 from ..core.contract import CLOCK_TOPIC, ns_of, RECORDED_TOPICS, sec_nanosec, TOPIC_TYPES
@@ -141,28 +141,25 @@ class Recorder(Node):
         super().__init__('recorder')
         self._taken_here = _TakenHere()
         self.executor_kind = 'single'  # honours _TakenHere (the events executor would not)
-        names = []
-        for name, default, description in (
-                ('topics', DEFAULT_TOPICS, 'topics to record'),
-                ('output', '', 'bag directory to create; default furuta_bag_<date>_<time>'),
-                ('discovery_period_s', 0.2, 'how often topics of unknown type are looked up'),
-                ('poll_period_s', 0.01, 'how often the subscriptions are drained'),
-                ('chunk_size_kib', 768, 'MCAP chunk size (rosbag2 default 768 KiB); what a '
-                                        'SIGKILL can lose at most'),
-                ('stop_after_idle_s', 0.0, 'close the bag and exit once the first topic of '
-                                           '`topics` has started and then had no message '
-                                           'for this long (wall time); 0: never'),
-                ('max_bag_size_b', 0, 'split into a new .mcap file past this size, bytes '
-                                      '(ros2 bag record --max-bag-size); 0: never'),
-                ('max_bag_duration_s', 0.0, 'split into a new .mcap file past this much log '
-                                            'time, s (--max-bag-duration); 0: never'),
-                ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
-                                      '(furuta-ros run writes scenario, controller, mode, '
-                                      'reading)')):
-            declare(self, name, default, description, read_only=True)
-            names.append(name)
-        reject_undeclared(self)
-        values = parameter_values(self, names)
+        parameters = Parameters(self)
+        parameters.add_all((
+            ('topics', DEFAULT_TOPICS, 'topics to record'),
+            ('output', '', 'bag directory to create; default furuta_bag_<date>_<time>'),
+            ('discovery_period_s', 0.2, 'how often topics of unknown type are looked up'),
+            ('poll_period_s', 0.01, 'how often the subscriptions are drained'),
+            ('chunk_size_kib', 768, 'MCAP chunk size (rosbag2 default 768 KiB); what a '
+                                    'SIGKILL can lose at most'),
+            ('stop_after_idle_s', 0.0, 'close the bag and exit once the first topic of '
+                                       '`topics` has started and then had no message '
+                                       'for this long (wall time); 0: never'),
+            ('max_bag_size_b', 0, 'split into a new .mcap file past this size, bytes '
+                                  '(ros2 bag record --max-bag-size); 0: never'),
+            ('max_bag_duration_s', 0.0, 'split into a new .mcap file past this much log '
+                                        'time, s (--max-bag-duration); 0: never'),
+            ('custom_data', [''], 'key=value entries for the bag metadata custom_data '
+                                  '(furuta-ros run writes scenario, controller, mode, '
+                                  'reading)')))
+        values = parameters.values()
         # Every value is checked before the bag directory is created: a refused start leaves
         # nothing behind that would block the next one.
         self.output = values['output'] or datetime.now().strftime('furuta_bag_%Y%m%d_%H%M%S')

@@ -20,7 +20,7 @@ from rosgraph_msgs.msg import Clock
 
 from . import qos
 from .recorder import message_class
-from .runtime import declare, parameter_values, reject_undeclared, run_node, running
+from .runtime import Parameters, run_node, running
 from .runtime import stamp_from_ns, wait_for_acks
 from ..bag.reader import BagReader
 from ..core.contract import CLOCK_TOPIC
@@ -32,22 +32,19 @@ class Replayer(Node):
 
     def __init__(self):
         super().__init__('replayer')
-        names = []
-        for name, default, description in (
-                ('bag', '', 'bag directory or .mcap file to replay'),
-                ('rate', 1.0, 'replay speed factor'),
-                ('start_offset_s', 0.0, 'skip this much of the bag'),
-                ('topics', [''], 'topics to replay (empty: all but /clock)'),
-                ('remap', [''], 'from=to topic renames'),
-                ('loop', False, 'start again at the end'),
-                ('publish_clock', False, 'publish /clock from the log times'),
-                ('lockstep_reply', '', 'topic whose message releases the next one'),
-                ('reply_timeout_s', 5.0, 'lockstep: wait this long for each reply'),
-                ('wait_for_subscribers_s', 10.0, 'wait for a subscriber per topic first')):
-            declare(self, name, default, description, read_only=True)
-            names.append(name)
-        reject_undeclared(self)
-        values = parameter_values(self, names)
+        parameters = Parameters(self)
+        parameters.add_all((
+            ('bag', '', 'bag directory or .mcap file to replay'),
+            ('rate', 1.0, 'replay speed factor'),
+            ('start_offset_s', 0.0, 'skip this much of the bag'),
+            ('topics', [''], 'topics to replay (empty: all but /clock)'),
+            ('remap', [''], 'from=to topic renames'),
+            ('loop', False, 'start again at the end'),
+            ('publish_clock', False, 'publish /clock from the log times'),
+            ('lockstep_reply', '', 'topic whose message releases the next one'),
+            ('reply_timeout_s', 5.0, 'lockstep: wait this long for each reply'),
+            ('wait_for_subscribers_s', 10.0, 'wait for a subscriber per topic first')))
+        values = parameters.values()
         if not values['bag']:
             raise ParameterError('replayer: parameter bag (a bag path) is required')
         # Finite ranges, checked before the bag is read (docs/robustness.md).

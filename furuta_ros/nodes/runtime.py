@@ -107,8 +107,42 @@ class _StopWatch:
         os._exit(code)
 
 
-def declare(node, name, default, description, read_only=False):
-    """Declare a parameter with a descriptor (type from the default) and return its value."""
+class Parameters:
+    """
+    The one way a node declares its parameters, then reads them.
+
+    ``add`` declares one with a descriptor (its type from the default; read-only unless said
+    otherwise) and returns its value; ``values`` refuses every parameter a file or ``-p`` set
+    that the node does not declare, then returns {name: value} of the declared ones (lists as
+    lists), for the node's checks (core.params).
+    """
+
+    def __init__(self, node):
+        self.node = node
+        self.names = []
+
+    def add(self, name: str, default, description: str, read_only: bool = True):
+        """Declare ``name`` and return its value."""
+        self.names.append(name)
+        return _declare(self.node, name, default, description, read_only)
+
+    def add_all(self, rows) -> None:
+        """Declare every (name, default, description) of ``rows``, read-only."""
+        for name, default, description in rows:
+            self.add(name, default, description)
+
+    def values(self) -> dict:
+        """Refuse undeclared parameters (ParameterError); return the declared ones' values."""
+        _reject_undeclared(self.node)
+        values = {}
+        for name in self.names:
+            value = self.node.get_parameter(name).value
+            values[name] = list(value) if hasattr(value, '__len__') and not isinstance(
+                value, str) else value
+        return values
+
+
+def _declare(node, name, default, description, read_only):
     if isinstance(default, (list, tuple)) and all(isinstance(v, str) for v in default):
         default = list(default)
         kind = ParameterType.PARAMETER_STRING_ARRAY
@@ -121,18 +155,7 @@ def declare(node, name, default, description, read_only=False):
     return node.declare_parameter(name, default, descriptor).value
 
 
-def parameter_values(node, names):
-    """Return {name: value} of declared parameters (lists as lists)."""
-    values = {}
-    for name in names:
-        value = node.get_parameter(name).value
-        values[name] = list(value) if hasattr(value, '__len__') and not isinstance(
-            value, str) else value
-    return values
-
-
-def reject_undeclared(node):
-    """Raise ParameterError if a parameter file or -p set a parameter the node does not have."""
+def _reject_undeclared(node):
     overrides = getattr(node, '_parameter_overrides', {}) or {}
     declared = set(node._parameters) if hasattr(node, '_parameters') else set()
     unknown = sorted(name for name in overrides if name not in declared
