@@ -7,8 +7,9 @@ for N runs at once (``core.batch``). Arithmetic, ``abs`` and comparisons with co
 both; what does not (the elementary functions, the sign, the network's vector algebra) is here,
 twice: ``SCALAR`` on floats and Python lists, the 1 kHz path, where a list of seven floats is
 three times faster than numpy's per-call overhead; ``Runs(n)`` on arrays with a leading run
-axis. Neither holds a law: each function is one step of linear algebra or one elementary
-function, and test/test_batch.py checks that both give the same numbers run for run.
+axis. Neither holds a law: each function is an elementary function or one step of the
+network's linear algebra (its forward pass, its gradient step, its norms), whose gains come
+from the law; test/test_batch.py checks that both give the same numbers run for run.
 
 The network's weights are held as ``V`` by hidden neuron and ``W``: for ``SCALAR`` a list of H
 lists of n floats and a list of H floats; for ``Runs`` arrays (N, H, n) and (N, H).
@@ -16,7 +17,6 @@ lists of n floats and a list of H floats; for ``Runs`` arrays (N, H, n) and (N, 
 
 import math
 from operator import mul
-from typing import Sequence
 
 import numpy as np
 
@@ -56,51 +56,34 @@ class _Scalar:
         return [list(map(float, column)) for column in v.T], list(map(float, w))
 
     @staticmethod
-    def inputs(x: Sequence[float]) -> Sequence[float]:
-        """Return the regressor as the network takes it."""
-        return x
-
-    @staticmethod
-    def hidden(v, x):
-        """Return sigma(V^T x), the logits clipped to +-LOGIT_CLIP."""
+    def forward(v, w, x):
+        """Return (sigma(V^T x), W^T sigma) for the regressor x, the logits clipped."""
         exp, clip = math.exp, LOGIT_CLIP
         sigma = []
         for column in v:  # a loop: faster than comprehensions at this size
             z = sum(map(mul, x, column))
             sigma.append(1.0 / (1.0 + exp(-(clip if z > clip else (-clip if z < -clip else z)))))
-        return sigma
+        return sigma, sum(map(mul, w, sigma))
 
     @staticmethod
-    def dot(w, sigma) -> float:
-        """Return W^T sigma."""
-        return sum(map(mul, w, sigma))
+    def update(v, w, x, sigma, keep_v, step_v, keep_w, step_w):
+        """
+        Return the weights after one step of their gradient form, ``(V', W')``.
+
+        ``V'_j = keep_v V_j + step_v W_j sigma_j (1 - sigma_j) x`` (by hidden neuron j) and
+        ``W' = keep_w W + step_w sigma``: the output error's gradient through the logistic
+        layer; the law (controllers.neural) gives keep and step.
+        """
+        return ([[keep_v * vi + g * xi for vi, xi in zip(column, x)]
+                 for column, g in zip(v, [step_v * wj * sj * (1.0 - sj)
+                                          for wj, sj in zip(w, sigma)])],
+                [keep_w * wj + step_w * sj for wj, sj in zip(w, sigma)])
 
     @staticmethod
-    def backpropagated(coefficient, w, sigma):
-        """Return ``coefficient * W_j sigma_j (1 - sigma_j)`` for each hidden neuron j."""
-        return [coefficient * wj * sj * (1.0 - sj) for wj, sj in zip(w, sigma)]
-
-    @staticmethod
-    def decay_add_outer(keep, v, g, x):
-        """Return ``keep V + g x^T`` (by hidden neuron: ``keep V_j + g_j x``)."""
-        return [[keep * vi + gj * xi for vi, xi in zip(column, x)]
-                for column, gj in zip(v, g)]
-
-    @staticmethod
-    def decay_add(keep, w, coefficient, sigma):
-        """Return ``keep W + coefficient sigma``."""
-        return [keep * wj + coefficient * sj for wj, sj in zip(w, sigma)]
-
-    @staticmethod
-    def norm(w) -> float:
-        """Return the Euclidean norm of W."""
-        return math.hypot(*w)
-
-    @staticmethod
-    def frobenius(v) -> float:
-        """Return the Frobenius norm of V."""
+    def norms(v, w):
+        """Return (|W|, the Frobenius norm of V)."""
         hypot = math.hypot
-        return hypot(*[hypot(*column) for column in v])
+        return hypot(*w), hypot(*[hypot(*column) for column in v])
 
 
 SCALAR = _Scalar()
@@ -136,42 +119,22 @@ class Runs:
                 np.tile(np.asarray(w, dtype=float), (self.runs, 1)))
 
     @staticmethod
-    def inputs(x) -> np.ndarray:
-        """Return the regressor as (N, n); a constant input is broadcast to every run."""
-        return np.stack(np.broadcast_arrays(*x), axis=1)
-
-    @staticmethod
-    def hidden(v, x):
-        """Return sigma(V^T x) (N, H), the logits clipped to +-LOGIT_CLIP."""
+    def forward(v, w, x):
+        """Return (sigma(V^T x) (N, H), W^T sigma (N,)); x: n values, each (N,) or a constant."""
+        x = np.stack(np.broadcast_arrays(*x), axis=1)
         z = np.clip(np.einsum('nhi,ni->nh', v, x), -LOGIT_CLIP, LOGIT_CLIP)
-        return 1.0 / (1.0 + np.exp(-z))
+        sigma = 1.0 / (1.0 + np.exp(-z))
+        return sigma, np.einsum('nh,nh->n', w, sigma)
 
     @staticmethod
-    def dot(w, sigma):
-        """Return W^T sigma (N,)."""
-        return np.einsum('nh,nh->n', w, sigma)
+    def update(v, w, x, sigma, keep_v, step_v, keep_w, step_w):
+        """Return the weights after one step of their gradient form (SCALAR.update), per run."""
+        x = np.stack(np.broadcast_arrays(*x), axis=1)
+        g = np.asarray(step_v)[:, None] * w * sigma * (1.0 - sigma)
+        return (np.asarray(keep_v)[:, None, None] * v + g[:, :, None] * x[:, None, :],
+                np.asarray(keep_w)[:, None] * w + np.asarray(step_w)[:, None] * sigma)
 
     @staticmethod
-    def backpropagated(coefficient, w, sigma):
-        """Return ``coefficient * W_j sigma_j (1 - sigma_j)`` (N, H)."""
-        return np.asarray(coefficient)[:, None] * w * sigma * (1.0 - sigma)
-
-    @staticmethod
-    def decay_add_outer(keep, v, g, x):
-        """Return ``keep V + g x^T`` for every run."""
-        return np.asarray(keep)[:, None, None] * v + g[:, :, None] * x[:, None, :]
-
-    @staticmethod
-    def decay_add(keep, w, coefficient, sigma):
-        """Return ``keep W + coefficient sigma`` for every run."""
-        return np.asarray(keep)[:, None] * w + np.asarray(coefficient)[:, None] * sigma
-
-    @staticmethod
-    def norm(w) -> np.ndarray:
-        """Return the Euclidean norm of each run's W."""
-        return np.sqrt(np.einsum('nh,nh->n', w, w))
-
-    @staticmethod
-    def frobenius(v) -> np.ndarray:
-        """Return the Frobenius norm of each run's V."""
-        return np.sqrt(np.einsum('nhi,nhi->n', v, v))
+    def norms(v, w):
+        """Return (|W|, the Frobenius norm of V) of each run."""
+        return np.sqrt(np.einsum('nh,nh->n', w, w)), np.sqrt(np.einsum('nhi,nhi->n', v, v))

@@ -35,8 +35,8 @@ from .base import Controller
 from .neural import TwoLayerNN
 
 
-def _regressor(ops, q0, q1, dq0, dq1):
-    return ops.inputs((-q0, -q1, -dq0, -dq1, 1.0))
+def _regressor(q0, q1, dq0, dq1):
+    return (-q0, -q1, -dq0, -dq1, 1.0)
 
 
 class Moreno(Controller):
@@ -64,7 +64,7 @@ class Moreno(Controller):
 
     def _compute(self, dt_s, q0, q1, dq0, dq1):
         y = self.arm_rate_weight * (-dq0 - self.delta1 * q0) - dq1 - self.delta2 * q1
-        x = _regressor(self.ops, q0, q1, dq0, dq1)
+        x = _regressor(q0, q1, dq0, dq1)
         nn = self.nn.output(x)
         u = -(nn + self.kp * y + self.delta * self.ops.sign(y))
         self.nn.adapt(x, y, dt_s)
@@ -97,7 +97,7 @@ class Sicard(Controller):
     def _compute(self, dt_s, q0, q1, dq0, dq1):
         s = ((1.0 - self.lam) * (-dq0 - self.psi1 * q0)
              + self.lam * (-dq1 - self.psi2 * q1))
-        x = _regressor(self.ops, q0, q1, dq0, dq1)
+        x = _regressor(q0, q1, dq0, dq1)
         nn = self.nn.output(x)
         u = -(nn + self.kd * s)
         self.nn.adapt(x, s, dt_s)

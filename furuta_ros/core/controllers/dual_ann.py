@@ -130,7 +130,7 @@ class DualANN(Controller):
         r = (self.arm_rate_weight * de0 + de1 + self.lam * e1
              + self.arm_lambda * (self.arm_setpoint - q0))
         r_e = de1 + self.delta * e1
-        x = self.ops.inputs((e1, de1, e1_delay, de0, dde0))
+        x = (e1, de1, e1_delay, de0, dde0)
         nn = self.shl.output(x)
         u_star = nn + self.kv * r
         if self.corrective == 'tanh':

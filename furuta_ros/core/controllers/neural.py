@@ -81,25 +81,21 @@ class TwoLayerNN:
 
     def output(self, x):
         """Return ``W^T sigma(V^T x)`` for the regressor x and keep sigma for the update."""
-        ops = self.ops
-        self.sigma = sigma = ops.hidden(self._v, x)
-        return ops.dot(self._w, sigma)
+        self.sigma, out = self.ops.forward(self._v, self._w, x)
+        return out
 
     def adapt(self, x, r, dt_s):
         """Advance the weights one period under law (25), signals held (see module doc)."""
-        ops, sigma, w = self.ops, self.sigma, self._w
+        ops = self.ops
         leak = self.k * abs(r)
-        leak_factor = ops.leak_factor
-        gain_v = leak_factor(self.f_v * leak * dt_s) * dt_s * self.f_v
-        gain_w = leak_factor(self.f_w * leak * dt_s) * dt_s * self.f_w
-        keep_v, keep_w = 1.0 - gain_v * leak, 1.0 - gain_w * leak
-        self._v = ops.decay_add_outer(keep_v, self._v, ops.backpropagated(gain_v * r, w, sigma),
-                                      x)
-        self._w = ops.decay_add(keep_w, w, gain_w * r, sigma)
+        gain_v = ops.leak_factor(self.f_v * leak * dt_s) * dt_s * self.f_v
+        gain_w = ops.leak_factor(self.f_w * leak * dt_s) * dt_s * self.f_w
+        self._v, self._w = ops.update(self._v, self._w, x, self.sigma, 1.0 - gain_v * leak,
+                                      gain_v * r, 1.0 - gain_w * leak, gain_w * r)
 
     def norms(self):
         """Return the Frobenius norms of W and V."""
-        return self.ops.norm(self._w), self.ops.frobenius(self._v)
+        return self.ops.norms(self._v, self._w)
 
 
 class CorrectiveNN:
