@@ -41,6 +41,27 @@ TORQUE_GATES = ('catch', 'catch_or_hanging', 'off')
 HANGING_RATE_RADPS = 0.5
 
 
+LIMIT_DESCRIPTIONS = {
+    'max_torque_nm': 'torque limit of every command, N m',
+    'command_timeout_s': 'a command older than this gives zero torque until a fresh one '
+                         'arrives (watchdog), s',
+    'arm_soft_limit_rad': 'beyond this |arm angle| a torque pushing further out is zeroed, rad',
+    'revolution_limit': 'beyond this many turns of the arm a fault latches (the cable winds up)',
+    'max_arm_velocity_radps': 'a faster arm latches a runaway fault, rad/s',
+    'max_pendulum_velocity_radps': 'a faster pendulum latches a runaway fault, rad/s',
+    'stale_encoder_s': 'both angles unchanged this long under stale_torque_nm or more latch a '
+                       'stale-encoder fault, s',
+    'stale_torque_nm': 'the torque from which frozen angles count as stale encoders, N m',
+    'arm_sign': "the device's arm angle per our q0 (+1 or -1)",
+    'pendulum_sign': "the device's pendulum angle per our q1 (+1 or -1; upstream's robot: -1)",
+    'pendulum_offset_rad': "q1 of the device's pendulum zero, rad (upstream's robot: pi, hanging)",
+    'catch_window_deg': 'the torque gate opens when |q1| comes within this of upright, deg',
+    'release_deg': 'the torque gate closes when |q1| goes beyond this, deg',
+    'torque_gate': 'catch (torque only once caught near upright), catch_or_hanging (also from '
+                   'hanging still, for the swing-up) or off',
+}
+
+
 @dataclass(frozen=True)
 class DriverLimits:
     """The supervisor's limits and the device's angle conventions (hardware_driver.yaml)."""
@@ -61,6 +82,11 @@ class DriverLimits:
     catch_window_deg: float = 15.0
     release_deg: float = 45.0
     torque_gate: str = 'catch'
+
+    @staticmethod
+    def description(name: str) -> str:
+        """Return what the parameter ``name`` (a field) means, for its declaration."""
+        return LIMIT_DESCRIPTIONS[name]
 
     @classmethod
     def from_parameters(cls, values):

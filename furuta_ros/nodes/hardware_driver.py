@@ -155,7 +155,7 @@ class HardwareDriver(LifecycleNode):
         for name in DriverLimits.__dataclass_fields__:
             value = getattr(defaults, name)
             add(name, value if isinstance(value, str) else float(value),
-                'safety limit, torque gate or angle convention (furuta_ros.hardware.safety)')
+                DriverLimits.description(name))
         for name, value in load_parameters([MOTOR_FILE], 'hardware_driver').items():
             add(name, value, f'motor parameter (default from {MOTOR_FILE})')
         add('velocity_estimate', 'observer', 'the velocities published: observer (from the '

@@ -93,9 +93,14 @@ def render(by_node: dict) -> str:
             shown = 'set at start' if parameter in start else _value(value)
             lines.append(f'| `{parameter}` | {kind} | {shown} | '
                          f'{"read-only" if read_only else "runtime"} | '
-                         f'{" ".join(description.replace("|", "/").split())} |')
+                         f'{_cell(description)} |')
         lines.append('')
     return '\n'.join(lines)
+
+
+def _cell(text):
+    """Return ``text`` on one line with its pipes escaped, as a Markdown table cell."""
+    return ' '.join(text.replace('|', '\\|').split())
 
 
 def reference() -> str:
