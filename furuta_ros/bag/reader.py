@@ -71,7 +71,7 @@ class BagMessage:
     publish_time_ns: int
 
 
-def read_metadata_file(path):
+def read_metadata_file(path: str) -> dict:
     """Return the bag metadata of a ``metadata.yaml``; BagError (one line) if it is not one."""
     try:
         with open(path, encoding='utf-8') as handle:
@@ -81,7 +81,7 @@ def read_metadata_file(path):
                        else f'{path} is not text') from None
 
 
-def custom_data_of(records):
+def custom_data_of(records: dict) -> dict:
     """
     Return the custom data of a file's Metadata records ({name: [metadata dict, ...]}).
 
@@ -118,7 +118,7 @@ _NOT_MCAP = ((b'SQLite format 3\x00', 'an sqlite3 bag file; furuta_ros reads MCA
              (b'\x28\xb5\x2f\xfd', 'zstd-compressed; decompress it first (`zstd -d`)'))
 
 
-def check_magic(path):
+def check_magic(path: str) -> None:
     """Raise BagError (one line) unless ``path`` starts as an MCAP file does."""
     with open(path, 'rb') as handle:
         start = handle.read(16)
@@ -134,7 +134,7 @@ def check_magic(path):
     raise BagError(f'{path} is not an MCAP file (it starts with {start[:8]!r})')
 
 
-def mcap_paths(bag):
+def mcap_paths(bag: str) -> List[str]:
     """
     Return the .mcap files of a bag, in order: a file itself; a directory's split files.
 
@@ -169,7 +169,7 @@ def _split_number(name):
     return (int(tail) if tail.isdigit() else -1, name)
 
 
-def mcap_path(bag):
+def mcap_path(bag: str) -> str:
     """Return the first .mcap file of a bag directory (or the path itself if it is a file)."""
     return mcap_paths(bag)[0]
 
@@ -203,17 +203,17 @@ class BagReader:
                 self.topics[topic] = (known[0] or type_name, known[1] + count)
 
     @property
-    def message_count(self):
+    def message_count(self) -> int:
         """Return the number of messages in every file (from their statistics)."""
         return sum(f.summary.statistics.message_count for f in self.files
                    if f.summary.statistics)
 
     @property
-    def skipped(self):
+    def skipped(self) -> dict:
         """Return the damaged chunks skipped so far, and their messages, over every file."""
         return {key: sum(f.skipped[key] for f in self.files) for key in ('chunks', 'messages')}
 
-    def metadata_records(self):
+    def metadata_records(self) -> dict:
         """Return {name: [metadata dict, ...]} of the Metadata records, file after file."""
         records = {}
         for file in self.files:
@@ -221,13 +221,13 @@ class BagReader:
                 records.setdefault(name, []).extend(entries)
         return records
 
-    def custom_data(self):
+    def custom_data(self) -> dict:
         """Return the bag's custom data (``ros2 bag record --custom-data``, or ours)."""
         custom = self.directory_metadata.get('custom_data')
         return custom_data_of(self.metadata_records()) or (
             {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {})
 
-    def channels(self):
+    def channels(self) -> dict:
         """Return the channels by id (the first file's where split files reuse an id)."""
         channels = {}
         for file in reversed(self.files):
@@ -276,7 +276,7 @@ class BagReader:
         if topic not in self.topics:
             raise BagError(f'{self.path} has no topic {topic!r}; it has {sorted(self.topics)}')
 
-    def close(self):
+    def close(self) -> None:
         """Close every file."""
         for file in self.files:
             file.close()
@@ -450,6 +450,6 @@ class McapFile:
         body = self._stream.read(_U64(head, 1)[0])
         return _U32(body, 2)[0] // 16
 
-    def close(self):
+    def close(self) -> None:
         """Close the file."""
         self._stream.close()

@@ -9,7 +9,7 @@ import os
 import queue
 import threading
 import time
-from typing import Optional
+from typing import Iterable, Optional
 
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -69,9 +69,11 @@ class BagWriter:
             self._register(topic, *record)
 
     def add_topic(self, topic: str, type_name: str, qos_profiles=(), type_hash: str = '',
-                  definition: Optional[str] = None, qos_text: Optional[str] = None) -> None:
+                  definition: Optional[str] = None, qos_text: Optional[str] = None) -> int:
         """
-        Register a topic (a channel, and its type's schema once); idempotent per topic.
+        Register a topic (a channel, and its type's schema once); return its channel id.
+
+        Idempotent per topic.
 
         :param qos_text: the channel's ``offered_qos_profiles`` verbatim (a repair copies it),
             instead of dumping ``qos_profiles``.
@@ -101,7 +103,7 @@ class BagWriter:
         """Write one serialized message; log time = receive time (rosbag2's recv_timestamp)."""
         self._add(topic, bytes(data), log_time_ns, publish_time_ns)
 
-    def write_ordered(self, entries):
+    def write_ordered(self, entries: Iterable[tuple]) -> None:
         """Write serialized messages of any topics in the order given: (topic, data, log, pub)."""
         for topic, data, log_time_ns, publish_time_ns in entries:
             self._add(topic, data, log_time_ns, publish_time_ns)
@@ -144,13 +146,13 @@ class BagWriter:
         self._writer.finish()
         self._stream.close()
 
-    def metadata(self):
+    def metadata(self) -> dict:
         """Return the bag metadata as it stands."""
         return layout.bag_metadata(self.relative_file, list(self.topics.values()),
                                    self.start_ns or 0, self.end_ns or 0, self.custom_data,
                                    files=self.files)
 
-    def close(self):
+    def close(self) -> None:
         """Write the rosbag2 Metadata record, the summary, and metadata.yaml."""
         if self.closed:
             return
@@ -172,15 +174,16 @@ class QueuedBagWriter:
         self._thread = threading.Thread(target=self._drain, name='bag_writer', daemon=True)
         self._thread.start()
 
-    def add_topic(self, *args, **kwargs):
+    def add_topic(self, *args, **kwargs) -> None:
         """Queue a topic registration (before its messages)."""
         self._queue.put(('topic', args, kwargs))
 
-    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+    def write(self, topic: str, data: bytes, log_time_ns: int,
+              publish_time_ns: Optional[int] = None) -> None:
         """Queue one message."""
         self._queue.put(('message', (topic, data, log_time_ns, publish_time_ns), None))
 
-    def write_ordered(self, entries):
+    def write_ordered(self, entries: Iterable[tuple]) -> None:
         """Queue messages of any topics, (topic, data, log, publish time) each, in order."""
         self._queue.put(('ordered', (entries,), None))
 
@@ -210,7 +213,7 @@ class QueuedBagWriter:
         except Exception as error:  # noqa: B902 - kept and raised by close()
             self.error = self.error or error
 
-    def close(self):
+    def close(self) -> None:
         """Write what is queued, then close the bag; raise the first write error, if any."""
         self._queue.put(('close', None, None))
         self._thread.join()

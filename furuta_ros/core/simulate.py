@@ -115,7 +115,7 @@ class Scenario:
     disturbances: tuple = ()
     fall_limit_rad: float = FALL_LIMIT_RAD
     plant_files: tuple = (DEFAULT_PLANT_FILE,)
-    arm_reference: ArmReference = None
+    arm_reference: Optional[ArmReference] = None
     measurement_delay_steps: int = 0
     sensor_noise_std: tuple = (0.0, 0.0, 0.0, 0.0)
     noise_seed: int = 0
