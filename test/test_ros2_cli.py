@@ -39,8 +39,11 @@ OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                      reliability=ReliabilityPolicy.BEST_EFFORT)
 LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                     reliability=ReliabilityPolicy.BEST_EFFORT)
-STOP_DEADLINE_S = 1.0  # issue 10: every node ends within 1 s of SIGINT or SIGTERM
-LAUNCH_STOP_DEADLINE_S = 1.0  # and so does a launch after Ctrl-C
+# A requirement for each stop, not a statistic: every node ends within 1 s of SIGINT or
+# SIGTERM, and so does a launch after Ctrl-C. Measured on 2 vCPUs: 0.22-0.52 s for a node,
+# 0.32-0.37 s for a launch (docs/ros2.md), a margin of 2x over the slowest.
+STOP_DEADLINE_S = 1.0
+LAUNCH_STOP_DEADLINE_S = 1.0
 STOP_ROUNDS = int(os.environ.get('FURUTA_STOP_ROUNDS', '1'))  # per signal and node
 
 
