@@ -144,10 +144,33 @@ def test_one_run_is_the_scalar_path_and_n_runs_the_array_path():
 
 
 def test_a_scenario_draws_its_noise_from_its_seed():
-    one = Scenario(duration_s=0.01, sensor_noise_std=(0.0, 0.01, 0.0, 0.0), noise_seed=3)
-    again = Scenario(duration_s=0.01, sensor_noise_std=(0.0, 0.01, 0.0, 0.0), noise_seed=3)
-    assert np.array_equal(one.measurement_noise(), again.measurement_noise())
-    assert Scenario().measurement_noise() is None
+    def noise(seed):
+        scenario = Scenario(duration_s=0.01, sensor_noise_std=(0.0, 0.01, 0.0, 0.0),
+                            noise_seed=seed)
+        measurement = scenario.measurement()
+        return [measurement.seen(k, (0.0, 0.0, 0.0, 0.0))[1] for k in range(scenario.steps)]
+    assert noise(3) == noise(3) and noise(3) != noise(4)
+    assert Scenario().measurement() is None
+
+
+def test_one_runs_noise_is_the_first_of_one_draw_per_run():
+    """Drawn period by period, one run's noise is the stream of (steps + 1, 4) drawn at once."""
+    from furuta_ros.core.simulate import Measurement
+    std = np.array([1e-3, 2e-3, 3e-3, 4e-3])
+    measurement = Measurement((0.0, 0.0, 0.0, 0.0), 0, std, seed=5)
+    drawn = [measurement.seen(k, (0.0, 0.0, 0.0, 0.0)) for k in range(50)]
+    assert np.array_equal(drawn, np.random.default_rng(5).normal(0.0, 1.0, (50, 4)) * std)
+
+
+def test_a_delay_shows_the_initial_state_until_a_state_that_old_exists():
+    from furuta_ros.core.simulate import Measurement
+    one = Measurement((9.0, 9.0, 9.0, 9.0), 2)
+    assert [one.seen(k, (k, 0.0, 0.0, 0.0))[0] for k in range(5)] == [9.0, 9.0, 0.0, 1.0, 2.0]
+    runs = Measurement(np.full((4, 3), 9.0), np.array([0, 1, 3]))
+    seen = [runs.seen(k, np.full((4, 3), float(k)))[0] for k in range(5)]
+    assert np.array_equal(np.array(seen).T, [[0, 1, 2, 3, 4], [9, 0, 1, 2, 3], [9, 9, 9, 0, 1]])
+    with pytest.raises(ValueError, match='>= 0'):
+        Measurement((0.0, 0.0, 0.0, 0.0), -1)
 
 
 @pytest.mark.simulation

@@ -18,6 +18,7 @@ import numpy as np
 from .controllers.base import Controller
 from .metrics import SETTLING_BAND
 from .plant import FrictionParams, PlantParams, rk4_step
+from .simulate import Measurement
 
 DRAWN = ('arm_mass_kg', 'arm_length_m', 'arm_inertia_kgm2', 'pendulum_mass_kg',
          'pendulum_com_m', 'pendulum_inertia_kgm2')
@@ -118,34 +119,24 @@ def simulate_batch(plants: BatchPlants, controller: Controller, x0: np.ndarray, 
     x = tuple(x0.T.copy())
     zeros = np.zeros(n)
     conditions = conditions or BatchConditions()
-    delays = np.zeros(n, dtype=int) if conditions.delays is None else np.asarray(
-        conditions.delays, dtype=int)
-    depth = int(delays.max()) + 1
-    history = np.empty((depth, 4, n))
-    std = np.asarray(conditions.noise_std, dtype=float)
-    rng = np.random.default_rng(conditions.noise_seed) if np.any(std) else None
+    delays = np.zeros(n, dtype=int) if conditions.delays is None else conditions.delays
+    measurement = Measurement(x0.T, delays, conditions.noise_std, conditions.noise_seed)
     pulse = _pulse_windows(conditions, n)
     controller.reset(runs=n)
     peak_u, max_q1 = zeros.copy(), np.abs(x[1])
     states = np.empty((steps + 1, n, 4)) if record else None
     u_log = np.empty((steps + 1, n)) if record else None
     noise_log = np.zeros((steps + 1, n, 4)) if record else None
-    runs = np.arange(n)
     period_ns = int(round(dt_s * 1e9))
     band = SETTLING_BAND * np.abs(x[1])
     sum_q1_sq, last_outside = zeros.copy(), np.full(n, -1)
     for k in range(steps + 1):
-        history[k % depth] = x
         q1 = x[1]
         sum_q1_sq += q1 * q1
         last_outside[np.abs(q1) > band] = k
-        old = k - delays
-        seen = np.where((old >= 0)[None, :], history[old % depth, :, runs].T, x0.T)
-        if rng is not None:
-            noise = rng.normal(0.0, 1.0, (n, 4)) * std
-            seen = seen + noise.T
-            if record:
-                noise_log[k] = noise
+        seen = measurement.seen(k, x)
+        if record and measurement.last_noise is not None:
+            noise_log[k] = measurement.last_noise
         u = np.clip(controller.step(k * dt_s, *seen), -max_torque_nm, max_torque_nm)
         if record:
             states[k], u_log[k] = np.stack(x, axis=1), u

@@ -121,12 +121,13 @@ class Scenario:
     noise_seed: int = 0
     motor_files: tuple = ()
 
-    def measurement_noise(self):
-        """Return the (steps + 1, 4) noise the controller's measurements get (or None)."""
-        std = np.asarray(self.sensor_noise_std, dtype=float)
-        if not np.any(std):
+    def measurement(self, noise=None) -> Optional['Measurement']:
+        """Return the Measurement of its delay and noise, or None: the true state (the paper)."""
+        if not self.measurement_delay_steps and not np.any(self.sensor_noise_std) and (
+                noise is None):
             return None
-        return np.random.default_rng(self.noise_seed).normal(0.0, 1.0, (self.steps + 1, 4)) * std
+        return Measurement(self.initial_state, self.measurement_delay_steps,
+                           self.sensor_noise_std, self.noise_seed, noise)
 
     def plant(self):
         """Return the PlantParams loaded from ``plant_files``."""
@@ -154,6 +155,49 @@ class Scenario:
         pulse starts and ends in the same control period offline and through the graph.
         """
         return disturbance.Schedule(e for pulse in self.disturbances for e in pulse.events())
+
+
+class Measurement:
+    """
+    What the controller sees of the true state: delayed, with noise.
+
+    The state ``delay`` periods old (the initial state until one that old exists), plus
+    Gaussian noise. For one run ``x0`` is the 4 state values and ``delay`` an int; for N runs
+    (core.batch) ``x0`` is (4, N) and ``delay`` an int or N ints. The noise, ``std`` per state
+    component, is drawn each period from one generator seeded ``seed``: 4 normals for one run,
+    (N, 4) for N runs; one run's stream equals a draw of (steps + 1, 4) at once. ``noise``
+    ((steps + 1, 4) or (steps + 1, N, 4)) replaces the draw (another run's, to compare with).
+    ``last_noise`` holds the latest noise as drawn.
+    """
+
+    def __init__(self, x0, delay=0, std=(0.0, 0.0, 0.0, 0.0), seed=0, noise=None):
+        self.x0 = np.asarray(x0, dtype=float)
+        self.delay = np.asarray(delay, dtype=int)
+        if np.any(self.delay < 0):
+            raise ValueError('a measurement delay is >= 0 periods')
+        self.depth = int(self.delay.max()) + 1
+        self.history = np.empty((self.depth,) + self.x0.shape)
+        self._columns = np.arange(self.x0.size)
+        self.std = np.asarray(std, dtype=float)
+        self.noise = noise
+        self.rng = np.random.default_rng(seed) if noise is None and np.any(self.std) else None
+        self.last_noise = None
+
+    def seen(self, k: int, x):
+        """Return what the controller sees at period k of the true state x: a tuple of 4."""
+        self.history[k % self.depth] = x
+        old = k - self.delay
+        rows = np.broadcast_to(old % self.depth, self.x0.shape).ravel()
+        seen = np.where(old >= 0, self.history.reshape(self.depth, -1)[rows, self._columns]
+                        .reshape(self.x0.shape), self.x0)
+        if self.noise is not None:
+            self.last_noise = self.noise[k]
+        elif self.rng is not None:
+            self.last_noise = self.rng.standard_normal(self.x0.shape[::-1]) * self.std
+        if self.last_noise is not None:
+            seen = seen + self.last_noise.T
+        # One run's values as floats: the 1 kHz arithmetic is faster on them than on numpy's.
+        return tuple(seen.tolist()) if seen.ndim == 1 else tuple(seen)
 
 
 @dataclass
@@ -203,7 +247,7 @@ def simulate(plant: PlantParams, controller: Controller, scenario: Scenario,
     The controller is reset first, so a controller object can be reused across runs. Pass
     ``scenario.plant()`` as ``plant`` to use the scenario's parameter files; a plant built in
     code (a parameter study) can be passed instead. ``measurement_noise`` ((steps + 1, 4))
-    replaces the scenario's own draw (a batched run's noise, to compare with it).
+    replaces the scenario's own draw (a batched run's noise, to compare with it; Measurement).
     """
     n = scenario.steps
     dt = scenario.dt_s
@@ -223,20 +267,14 @@ def simulate(plant: PlantParams, controller: Controller, scenario: Scenario,
     d = (0.0, 0.0)
     reference = scenario.arm_reference
     q0_d = np.zeros(n + 1)
-    noise = scenario.measurement_noise() if measurement_noise is None else measurement_noise
-    delay = int(scenario.measurement_delay_steps)
+    measurement = scenario.measurement(measurement_noise)
     motor = scenario.motor()
     for k in range(n + 1):
         t_k = k * dt
         if reference is not None:
             q0_d[k], rate = reference.at(t_k)
             controller.set_arm_reference(q0_d[k], rate)
-        if delay:
-            seen = state[k - delay] if k >= delay else scenario.initial_state
-        else:
-            seen = x
-        if noise is not None:
-            seen = tuple(float(v) for v in np.asarray(seen) + noise[k])
+        seen = x if measurement is None else measurement.seen(k, x)
         u = controller.step(t_k, *seen)
         if motor is not None:
             u = motor.torque_through_amplifier(u, seen[2], x[2])
