@@ -15,6 +15,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from . import disturbance
 from .controllers.base import Controller
 from .metrics import SETTLING_BAND
 from .plant import FrictionParams, PlantParams, rk4_step
@@ -156,11 +157,16 @@ def simulate_batch(plants: BatchPlants, controller: Controller, x0: np.ndarray, 
 
 
 def _pulse_windows(conditions, n):
-    """Return (start_ns, end_ns, torque) arrays of the runs' pulses, or None."""
+    """
+    Return (start_ns, end_ns, torque) arrays of the runs' pulses, or None.
+
+    Each run's pulse is the single run's, ``disturbance.pulse``: its two events, on and off, in
+    the same integer nanoseconds.
+    """
     if conditions.pulse_start_s is None:
         return None
-    start = np.asarray([int(round(t * 1e9)) for t in conditions.pulse_start_s])
-    end = np.asarray([int(round((t + conditions.pulse_duration_s) * 1e9))
-                      for t in conditions.pulse_start_s])
     torque = np.broadcast_to(np.asarray(conditions.pulse_torque_nm, dtype=float), (n,))
+    events = [disturbance.pulse(t, conditions.pulse_duration_s, 1.0) for t in
+              conditions.pulse_start_s]
+    start, end = (np.asarray([run[i].time_ns for run in events]) for i in (0, 1))
     return start, end, torque
