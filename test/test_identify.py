@@ -1,0 +1,104 @@
+"""Identification of eq. (1): the linear start recovers a simulated plant's base parameters."""
+
+import math
+
+from furuta_ros.core import identify
+from furuta_ros.core.plant import PlantParams, rk4_step
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.unit
+
+FREQUENCIES_HZ = (0.3, 0.7, 1.1, 1.7, 2.3, 3.1, 4.3)
+
+
+def excite(plant, amplitude_nm, seconds=20.0, seed=0, start=(0.0, math.pi - 0.3)):
+    """Drive the arm by a multisine from near hanging; return t, q (N, 2) and the effort."""
+    rng = np.random.default_rng(seed)
+    phases = rng.uniform(0.0, 2.0 * math.pi, len(FREQUENCIES_HZ))
+    h, n = 1e-3, int(round(seconds * 1e3))
+    t = np.arange(n + 1) * h
+    torque = amplitude_nm * 2.0 / len(FREQUENCIES_HZ) * np.sum(
+        np.sin(2.0 * math.pi * np.outer(t, FREQUENCIES_HZ) + phases), axis=1)
+    x = (start[0], start[1], 0.0, 0.0)
+    q, effort = np.empty((n + 1, 2)), np.zeros(n + 1)
+    for k in range(n + 1):
+        q[k] = x[0], x[1]
+        if k < n:
+            x = rk4_step(plant, x, float(torque[k]), 0.0, h)
+            effort[k + 1] = torque[k]  # /joint_states' effort: the period that ended there
+    return t, q, effort
+
+
+def truth(plant):
+    f = plant.friction
+    return np.array(list(plant.k) + [f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
+                                     f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1]])
+
+
+@pytest.mark.parametrize('files, amplitude_nm', [
+    (('plant_pendulum_length.yaml', 'friction_adams.yaml'), 2.0),
+    (('plant_uniform_rods.yaml', 'friction_adams.yaml'), 2.0),
+    (('plant_armandpl.yaml',), 0.02)])
+def test_the_base_parameters_of_a_simulated_plant_come_back(files, amplitude_nm):
+    plant = PlantParams.load(*files)
+    t, q, effort = excite(plant, amplitude_nm)
+    assert np.ptp(q[:, 1]) > 1.5  # the pendulum swings far enough to show b
+    fit = identify.fit_linear(t, q, effort)
+    expected = truth(plant)
+    base = slice(0, 5)
+    assert fit.estimate[base] == pytest.approx(expected[base], rel=0.01)  # measured: 0.31 %
+    for i in (5, 6, 7, 8):  # viscous and Coulomb friction of each joint
+        if expected[i]:
+            assert fit.estimate[i] == pytest.approx(expected[i], rel=0.1), i
+    assert fit.correlation.shape == (9, 9)
+    assert np.allclose(np.diag(fit.correlation), 1.0)
+
+
+def test_the_physical_parameters_follow_from_the_base_ones():
+    plant = PlantParams.load('plant_uniform_rods.yaml')
+    base = dict(zip(identify.BASE_PARAMETERS, plant.k + (0.0,) * 4))
+    physical = identify.physical(base, plant.gravity_mps2)
+    for name, value in physical.items():
+        assert value == pytest.approx(getattr(plant, name), rel=1e-12, abs=1e-15), name
+
+
+def test_the_regressor_is_the_plants_inverse_dynamics():
+    """Y(q, dq, ddq) theta equals the torques that give ddq, at random states."""
+    from furuta_ros.core.plant import accelerations_sc, FrictionParams
+    rng = np.random.default_rng(1)
+    plant = PlantParams.load('plant_pendulum_length.yaml').with_friction(
+        FrictionParams((0.01, 0.002), (0.0, 0.0), (0.0, 0.0)))
+    q1, dq0, dq1, tau0, tau1 = rng.normal(0.0, 2.0, (5, 50))
+    ddq0, ddq1 = accelerations_sc(plant.k, np.sin(q1), np.cos(q1), dq0, dq1,
+                                  tau0 - 0.01 * dq0, tau1 - 0.002 * dq1)
+    arm, pendulum = identify.regressor(q1, dq0, dq1, ddq0, ddq1)
+    theta = np.array(list(plant.k) + [0.01, 0.0, 0.002, 0.0])
+    assert arm @ theta == pytest.approx(tau0, abs=1e-12)
+    assert pendulum @ theta == pytest.approx(tau1, abs=1e-12)
+
+
+def test_a_savitzky_golay_derivative_is_exact_on_a_cubic():
+    h = 1e-3
+    t = np.arange(200) * h
+    x = 2.0 - 3.0 * t + 5.0 * t ** 2 - 7.0 * t ** 3
+    _, dx, ddx = identify.smoothed_derivatives(x, h, window=11)
+    inner = t[5:-5]
+    assert dx == pytest.approx(-3.0 + 10.0 * inner - 21.0 * inner ** 2, abs=1e-8)
+    assert ddx == pytest.approx(10.0 - 42.0 * inner, abs=1e-5)
+
+
+def test_data_that_determine_nothing_are_refused_with_the_reason():
+    plant = PlantParams.load('plant_pendulum_length.yaml', 'friction_adams.yaml')
+    t, q, effort = excite(plant, 2.0, seconds=1.0)
+    with pytest.raises(identify.IdentificationError, match='at least'):
+        identify.fit_linear(t[:30], q[:30], effort[:30])
+    still = np.tile([0.0, math.pi], (len(t), 1))
+    with pytest.raises(identify.IdentificationError, match='hardly move'):
+        identify.fit_linear(t, still, np.zeros(len(t)))
+    uneven = t.copy()
+    uneven[100:] += 0.5e-3
+    with pytest.raises(identify.IdentificationError, match='evenly'):
+        identify.fit_linear(uneven, q, effort)
+    with pytest.raises(identify.IdentificationError, match=r'\(N, 2\)'):
+        identify.fit_linear(t, q[:, 0], effort)
