@@ -6,14 +6,14 @@ OUT ?= out
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 # The real ros2 CLI and launch (upstream Jazzy), as an offline bundle beside the project: the
-# tests of the ROS user's paths use it (test/ros2_tools.py); without it they skip.
+# tests of the ROS user's paths use it (test/ros2_tools.py); without it they fail, saying so.
 ROS2TOOLS ?= $(wildcard ../shared/ros2tools/install.sh)
 ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
 .PHONY: demo test test-fast test-tier bench bench-graph bench-bag bench-batch bench-flood lint clean
 
 # test/mcap_js: Foxglove's MCAP and CDR readers under Node, an independent reader of the bags
-# (npm ci from its lock file; without npm the tests that use it skip).
+# (npm ci from its lock file; without npm the tests that use it fail, saying so).
 $(STAMP): requirements.txt requirements-test.txt setup.py test/mcap_js/package-lock.json
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet -r requirements-test.txt

@@ -3,8 +3,8 @@ The real ROS 2 tools for the tests: ``ros2``, ``ros2 launch`` and colcon, as a u
 
 They are found on PATH (a sourced ROS 2 install) or in the environment file that
 ``$FURUTA_ROS2_ENV`` names (``make test`` sets it to ``.venv/ros2tools.env``, the offline bundle
-of ``../shared/ros2tools``, installed by the Makefile when that bundle exists). Without either,
-the tests that need them skip and say why.
+of ``../shared/ros2tools``, installed by the Makefile). Without either, the tests that need
+them fail and say why.
 """
 
 import os
@@ -22,15 +22,15 @@ UNCLEAN = ('Traceback', '[FATAL]', 'Failed to publish log message', 'context is 
 
 def require(why_not):
     """
-    Skip with ``why_not`` on a developer's machine; fail under CI (``CI=true``).
+    Fail the test with ``why_not``: a tool it needs is missing.
 
-    CI always has ``../shared`` (the ros2tools bundle, rosdep-check): there a missing tool is a
-    broken set-up, never a reason for a test not to run.
+    The project's set-up always has them: ``make test`` installs the ros2tools bundle and
+    test/mcap_js, and ``../shared`` (the bundle, the golden bags, rosdep-check) is beside every
+    checkout, CI's included. A missing one is a broken set-up, never a reason for a test not
+    to run, so the test fails and says what is missing.
     """
     import pytest
-    if os.environ.get('CI', '').lower() in ('1', 'true', 'yes'):
-        pytest.fail(f'CI cannot run this test: {why_not}')
-    pytest.skip(why_not)
+    pytest.fail(f'cannot run this test: {why_not}')
 
 
 def _sourced(script, base):
