@@ -19,9 +19,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import qos
-from .runtime import Parameters, PlantTimeOrigin, run_node
+from .runtime import Parameters, run_node, ScheduleAhead
 from .runtime import stamp_from_ns
-from ..core.contract import JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC
+from ..core.contract import JOINT_NAMES, REFERENCE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD
 from ..core.disturbance import MAX_TIME_S
 from ..core.params import ParameterError, require_choice, require_float
@@ -42,9 +42,7 @@ class ArmReferenceNode(Node):
             ('frequency_hz', 0.2, 'sine frequency, Hz'),
             ('start_s', 2.0, 'start, s after the plant time origin'),
             ('rate_hz', 1000.0, 'samples per second (the control rate)'),
-            ('horizon_s', 3600.0, 'no samples after this, s'),
-            ('lookahead_s', 1.0, 'publish each sample this long before it applies, s'),
-            ('publish_period_s', 0.05, 'how often the schedule is checked, s')))
+            ('horizon_s', 3600.0, 'no samples after this, s')) + ScheduleAhead.PARAMETERS)
         values = parameters.values()
         self.kind = require_choice(values, 'kind', KINDS)
         # Finite ranges (docs/robustness.md): the plausible arm angle, a frequency the 1 kHz
@@ -60,25 +58,21 @@ class ArmReferenceNode(Node):
             raise ParameterError(str(error)) from error
         self.period_ns = int(round(1e9 / require_float(values, 'rate_hz', 1.0, 1e5)))
         self.horizon_ns = int(1e9 * require_float(values, 'horizon_s', 0.0, MAX_TIME_S))
-        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0, 60.0))
         self._k = 0
-        self.origin = PlantTimeOrigin(self, STATE_TOPIC, qos.STATE_PEEK)
         self.pub = self.create_publisher(JointState, REFERENCE_TOPIC, qos.REFERENCE)
-        self.create_timer(require_float(values, 'publish_period_s', 1e-3, 10.0),
-                          self._publish_due)
+        self.schedule = ScheduleAhead(self, values, self._publish_due)
         self._message = JointState(name=[JOINT_NAMES[0]])
         self.get_logger().info(f'{self.kind} arm reference, {1e9 / self.period_ns:g} samples/s, '
-                               f'{self.lookahead_ns * 1e-9:g} s ahead')
+                               f'{self.schedule.lookahead_ns * 1e-9:g} s ahead')
 
     def _publish_due(self):
         # Not before a reader has matched. Both ends are TRANSIENT_LOCAL (qos.REFERENCE), so a
         # late reader gets the history, but only the last 5000 samples of it: waiting keeps a
         # slow-starting controller from missing the first ones.
-        origin = self.origin.ns
+        origin = self.schedule.origin_ns
         if origin is None or self.kind == 'none' or self.pub.get_subscription_count() == 0:
             return
-        horizon = min(self.get_clock().now().nanoseconds + self.lookahead_ns,
-                      origin + self.horizon_ns)
+        horizon = min(self.schedule.horizon_ns(), origin + self.horizon_ns)
         msg = self._message
         while origin + self._k * self.period_ns <= horizon:
             offset_ns = self._k * self.period_ns

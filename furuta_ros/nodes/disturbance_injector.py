@@ -18,11 +18,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from . import qos
-from .runtime import Parameters, PlantTimeOrigin, run_node
+from .runtime import Parameters, run_node, ScheduleAhead
 from .runtime import stamp_from_ns
 from ..core import disturbance
-from ..core.contract import DISTURBANCE_TOPIC, JOINT_NAMES, STATE_TOPIC
-from ..core.params import require_float
+from ..core.contract import DISTURBANCE_TOPIC, JOINT_NAMES
 
 
 class DisturbanceInjector(Node):
@@ -41,28 +40,24 @@ class DisturbanceInjector(Node):
             ('std_nm', 0.05, 'noise: standard deviation, N m'),
             ('hold_s', 0.01, 'noise: each sample is held this long, s'),
             ('seed', 0, 'noise: random seed'),
-            ('horizon_s', 3600.0, 'periodic and noise end here, s'),
-            ('lookahead_s', 1.0, 'publish each event this long before it applies, s'),
-            ('publish_period_s', 0.05, 'how often the schedule is checked, s')))
+            ('horizon_s', 3600.0, 'periodic and noise end here, s')) + ScheduleAhead.PARAMETERS)
         values = parameters.values()
         # Generated as they fall due, not all at start: an hour of 1 ms noise is 3.6 million.
         self._events = disturbance.iter_events_from_parameters(values, values['horizon_s'])
         self._pending = next(self._events, None)
-        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0, 60.0))
         self.published = 0
-        self.origin = PlantTimeOrigin(self, STATE_TOPIC, qos.STATE_PEEK)
         self.pub = self.create_publisher(JointState, DISTURBANCE_TOPIC, qos.DISTURBANCE)
-        self.create_timer(require_float(values, 'publish_period_s', 1e-3, 10.0),
-                          self._publish_due)
+        self.schedule = ScheduleAhead(self, values, self._publish_due)
         self.get_logger().info(f'{values["kind"]} on {values["joint"]}: published '
-                               f'{self.lookahead_ns * 1e-9:g} s ahead')
+                               f'{self.schedule.lookahead_ns * 1e-9:g} s ahead')
 
     def _publish_due(self):
-        if self.origin.ns is None:
+        origin = self.schedule.origin_ns
+        if origin is None:
             return
-        horizon = self.get_clock().now().nanoseconds + self.lookahead_ns
+        horizon = self.schedule.horizon_ns()
         while (event := self._pending) is not None:
-            time_ns = self.origin.ns + event.time_ns
+            time_ns = origin + event.time_ns
             if time_ns > horizon:
                 break
             msg = JointState(name=[JOINT_NAMES[event.joint]], effort=[event.torque_nm])

@@ -27,9 +27,11 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..core.contract import InvalidMessage, ns_from_stamp, sec_nanosec, torque_from_command
+from . import qos
+from ..core.contract import InvalidMessage, ns_from_stamp, sec_nanosec, STATE_TOPIC
+from ..core.contract import torque_from_command
 from ..core.contract import torque_from_serialized_command
-from ..core.params import ParameterError, read_yaml
+from ..core.params import ParameterError, read_yaml, require_float
 
 EXECUTORS = ('events', 'single')
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
@@ -271,6 +273,35 @@ class PlantTimeOrigin:
         self.node.get_logger().info(f'plant time origin: {self.ns * 1e-9:.6f} s')
         # One sample was all this node needed: stop receiving 1 kHz.
         self.node.destroy_subscription(self._peek)
+
+
+class ScheduleAhead:
+    """
+    A schedule a node publishes ahead of its time, from the plant's time origin.
+
+    The injector's events and the arm reference's samples alike: ``PARAMETERS`` are the
+    rows both declare; the node's ``publish_due`` runs every ``publish_period_s`` and
+    publishes what falls due before ``horizon_ns()``, once ``origin_ns`` is known.
+    """
+
+    PARAMETERS = (
+        ('lookahead_s', 1.0, 'publish each event or sample this long before it applies, s'),
+        ('publish_period_s', 0.05, 'how often the schedule is checked, s'))
+
+    def __init__(self, node, values, publish_due):
+        self.node = node
+        self._origin = PlantTimeOrigin(node, STATE_TOPIC, qos.STATE_PEEK)
+        self.lookahead_ns = int(1e9 * require_float(values, 'lookahead_s', 0.0, 60.0))
+        node.create_timer(require_float(values, 'publish_period_s', 1e-3, 10.0), publish_due)
+
+    @property
+    def origin_ns(self):
+        """Return the plant's time origin, or None until the plant has been seen running."""
+        return self._origin.ns
+
+    def horizon_ns(self) -> int:
+        """Return the latest time to publish now: the node's clock plus the lookahead."""
+        return self.node.get_clock().now().nanoseconds + self.lookahead_ns
 
 
 def command_torque(serialized, warnings):
