@@ -1,15 +1,16 @@
 """
 The elementary operations of the laws, for one run (floats) or for a run axis (numpy arrays).
 
-Every control law (``core.controllers``) and the plant's step (``core.plant.rk4_step``) is
-written once, in plain arithmetic over values that are floats for a single run and (N,) arrays
-for N runs at once (``core.batch``). Arithmetic, ``abs`` and comparisons with constants work on
-both; what does not (the elementary functions, the sign, the network's vector algebra) is here,
-twice: ``SCALAR`` on floats and Python lists, the 1 kHz path, where a list of seven floats is
-three times faster than numpy's per-call overhead; ``Runs(n)`` on arrays with a leading run
-axis. Neither holds a law: each function is an elementary function or one step of the
-network's linear algebra (its forward pass, its gradient step, its norms), whose gains come
-from the law; test/test_batch.py checks that both give the same numbers run for run.
+Every control law (``core.controllers``) and the plant's step (``core.plant.rk4_step``, which
+takes numpy's sin and cos for arrays) is written once, in plain arithmetic over values that are
+floats for a single run and (N,) arrays for N runs at once (``core.batch``). Arithmetic,
+``abs`` and comparisons with constants work on both; what does not (the laws' elementary
+functions, the sign, the network's vector algebra) is here, twice: ``SCALAR`` on floats and
+Python lists, the 1 kHz path, where a list of seven floats is three times faster than numpy's
+per-call overhead; ``Runs(n)`` on arrays with a leading run axis. Neither holds a law: each
+function is an elementary function or one step of the network's linear algebra (its forward
+pass, its gradient step, its norms), whose gains come from the law; test/test_batch.py checks
+that both give the same numbers run for run.
 
 The network's weights are held as ``V`` by hidden neuron and ``W``: for ``SCALAR`` a list of H
 lists of n floats and a list of H floats; for ``Runs`` arrays (N, H, n) and (N, H).
@@ -38,9 +39,6 @@ def leak_factor(a: float) -> float:
 class _Scalar:
     """One run: floats, and the network's weights as Python lists."""
 
-    runs = None
-    sin = staticmethod(math.sin)
-    cos = staticmethod(math.cos)
     tanh = staticmethod(math.tanh)
     sign = staticmethod(sign)
     leak_factor = staticmethod(leak_factor)
@@ -92,8 +90,6 @@ SCALAR = _Scalar()
 class Runs:
     """N runs: (N,) arrays, and the network's weights as (N, H, n) and (N, H) arrays."""
 
-    sin = staticmethod(np.sin)
-    cos = staticmethod(np.cos)
     tanh = staticmethod(np.tanh)
     sign = staticmethod(np.sign)
 

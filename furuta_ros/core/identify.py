@@ -67,7 +67,7 @@ def _apply(taps, signal):
     return np.convolve(signal, taps[::-1], mode='valid')
 
 
-def smoothed_derivatives(q: np.ndarray, h_s: float, window: int = 41, order: int = 3):
+def smoothed_derivatives(q: np.ndarray, h_s: float, window: int = 11, order: int = 3):
     """
     Return (q, dq, ddq) of the angles ``q`` (N,) smoothed and differentiated, zero-phase.
 
