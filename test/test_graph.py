@@ -5,6 +5,7 @@ import signal
 import time
 
 from builtin_interfaces.msg import Time
+from furuta_ros.core.contract import ns_from_stamp
 from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.metrics import FALL_LIMIT_RAD
 from furuta_ros.core.plant import PlantParams
@@ -217,11 +218,17 @@ def test_killing_the_controller_zeroes_the_torque_within_the_watchdog(graph, pee
     victim = graph.processes[0]
     victim.popen.send_signal(signal.SIGKILL)
     killed_ns = peer.node.get_clock().now().nanoseconds
-    peer.spin_for(0.5)
-    stamps = np.array([s.header.stamp.sec * 10 ** 9 + s.header.stamp.nanosec for s in states])
+    # Watchdog + scheduling slack; then wait for 100 states that late, however long the
+    # machine takes to deliver them (a fixed spin saw 97 in 0.5 s on a stalled VM).
+    after_ns = killed_ns + int((timeout_s + 0.05) * 1e9)
+
+    def stamps():
+        return np.array([ns_from_stamp(s.header.stamp) for s in states])
+    peer.wait_until(lambda: np.count_nonzero(stamps() > after_ns) > 100, 10.0)
+    stamped = stamps()
     arm = np.array([s.effort[0] for s in states])
-    assert np.any(arm[stamps < killed_ns] != 0.0)  # it was being controlled
-    late = stamps > killed_ns + int((timeout_s + 0.05) * 1e9)  # watchdog + scheduling slack
+    assert np.any(arm[stamped < killed_ns] != 0.0)  # it was being controlled
+    late = stamped > after_ns
     assert np.count_nonzero(late) > 100 and np.all(arm[late] == 0.0)
     assert plant.poll() is None and 'no fresh command' in plant.log()
 
