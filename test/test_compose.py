@@ -6,11 +6,19 @@ import os
 from furuta_ros.core.params import ParameterError
 from furuta_ros.tools.compose import hardware_graph, MODEL_PARAMETERS, MODEL_PREFIXES
 from furuta_ros.tools.compose import NodeSpec, plant_of, sim_graph
+from furuta_ros.tools.graph import private_domain
 import pytest
 import rclpy
 import yaml
 
 pytestmark = pytest.mark.unit
+
+
+@pytest.fixture(scope='module')
+def domain():
+    """Lease a domain, discovery on localhost, for the node classes built in this process."""
+    with private_domain() as domain_id:
+        yield domain_id
 
 
 def _by_name(nodes):
@@ -100,12 +108,12 @@ def _prepare(name, tmp_path):
 
 @pytest.mark.graph
 @pytest.mark.parametrize('name', sorted(NODE_CLASSES))
-def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path):
+def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path, domain):
     """compose.MODEL_PARAMETERS is checked against the nodes themselves, not kept by hand."""
     module_name, class_name, params = NODE_CLASSES[name]
     node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
     _prepare(name, tmp_path)
-    declared = _build(node_class, [p.format(tmp=tmp_path) for p in params])
+    declared = _build(node_class, [p.format(tmp=tmp_path) for p in params], domain)
     assert isinstance(declared, dict), declared
     prefixes = {prefix for prefix in MODEL_PREFIXES
                 if any(key.startswith(prefix) for key in declared)}
@@ -138,11 +146,11 @@ def test_remaps_reach_the_command_line(tmp_path):
                if spec.name != 'controller')
 
 
-def _build(node_class, params):
+def _build(node_class, params, domain_id):
     """Build a node class with ``name:=value`` parameters; return its parameters or error."""
     from rclpy.exceptions import ParameterException
     args = ['--ros-args'] + [item for p in params for item in ('-p', p)]
-    rclpy.init(args=args, domain_id=99)  # the node classes take the default context
+    rclpy.init(args=args, domain_id=domain_id)  # the node classes take the default context
     try:
         node = node_class()
         declared = dict(node._parameters)
@@ -170,13 +178,13 @@ def _absurd(parameter):
 
 @pytest.mark.graph
 @pytest.mark.parametrize('name', sorted(NODE_CLASSES))
-def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path):
+def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path, domain):
     """1e300 (2**62 for an integer) in any one numeric parameter: refused at start-up."""
     module_name, class_name, params = NODE_CLASSES[name]
     node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
     base = [p.format(tmp=tmp_path) for p in params]
     _prepare(name, tmp_path)
-    declared = _build(node_class, base)
+    declared = _build(node_class, base, domain)
     assert isinstance(declared, dict), declared
     accepted = []
     for index, (parameter_name, parameter) in enumerate(sorted(declared.items())):
@@ -184,6 +192,7 @@ def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path
         if value is None or parameter_name == 'use_sim_time':
             continue
         own = [p.replace('/bag', f'/bag{index}') for p in base]  # a new recorder output
-        if not isinstance(_build(node_class, own + [f'{parameter_name}:={value}']), Exception):
+        built = _build(node_class, own + [f'{parameter_name}:={value}'], domain)
+        if not isinstance(built, Exception):
             accepted.append(parameter_name)
     assert accepted == [], f'{name} accepted absurd values of {accepted}'

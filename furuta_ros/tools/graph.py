@@ -9,6 +9,7 @@ is itself a small rclpy node that collects /joint_states and the commands, so a 
 outcome (balanced or fell, the paper's metrics) without a recorder.
 """
 
+import contextlib
 from dataclasses import dataclass
 import fcntl
 import os
@@ -27,11 +28,13 @@ from ..core.contract import COMMAND_TOPIC, DISTURBANCE_TOPIC, JOINT_NAMES, ns_fr
 from ..core.contract import RECORDED_TOPICS, STATE_TOPIC
 from ..core.metrics import FALL_LIMIT_RAD
 
-__all__ = ['DomainLease', 'graph_environment', 'NodeSpec', 'Process', 'run_graph']
+__all__ = ['DomainLease', 'graph_environment', 'NodeSpec', 'private_domain', 'Process',
+           'run_graph']
 
 PACKAGE = 'furuta_ros'
 DOMAIN_RANGE = (20, 99)
 LOCK_DIR = os.path.join(tempfile.gettempdir(), 'furuta_ros_domains')
+DISCOVERY_RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
 
 class DomainLease:
@@ -61,6 +64,27 @@ class DomainLease:
         self._handle.close()
 
 
+@contextlib.contextmanager
+def private_domain():
+    """
+    Lease a domain and keep this process's discovery on localhost while it is held.
+
+    For nodes built inside this process (tools/paramdoc.py, the tests that build node
+    classes): rcl reads ROS_AUTOMATIC_DISCOVERY_RANGE at ``rclpy.init``, so the nodes built
+    meanwhile meet nobody else's. Yields the domain id.
+    """
+    with DomainLease() as lease:
+        before = os.environ.get(DISCOVERY_RANGE)
+        os.environ[DISCOVERY_RANGE] = 'LOCALHOST'
+        try:
+            yield lease.domain_id
+        finally:
+            if before is None:
+                os.environ.pop(DISCOVERY_RANGE, None)
+            else:
+                os.environ[DISCOVERY_RANGE] = before
+
+
 def executable(name):
     """
     Return the command that starts node ``name`` the way ``ros2 run furuta_ros name`` does.
@@ -87,7 +111,7 @@ def graph_environment(domain_id):
     """Return the environment of a run's processes: its domain, discovery on localhost."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env[DISCOVERY_RANGE] = 'LOCALHOST'
     env.setdefault('PYTHONUNBUFFERED', '1')
     return env
 
@@ -279,7 +303,7 @@ def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None,
     plant_names = PLANTS
     with DomainLease(domain_id) as lease:
         env = graph_environment(lease.domain_id)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ[DISCOVERY_RANGE] = 'LOCALHOST'  # for the in-process collector
         collector = _Collector(lease.domain_id, subscribe=collect)
         processes, interrupted = {}, False
         try:

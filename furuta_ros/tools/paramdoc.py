@@ -13,6 +13,8 @@ import os
 import sys
 import tempfile
 
+from .graph import private_domain
+
 # node -> (module, class, the start values it needs here: name -> value with {tmp}).
 NODES = {
     'plant_simulator': ('plant_simulator', 'PlantSimulator', {}),
@@ -42,14 +44,14 @@ def prepare(name: str, tmp: str):
         writer.close()
 
 
-def declared(name: str, tmp: str) -> dict:
-    """Build node ``name``; return {parameter: (type, value, read_only, description)}."""
+def declared(name: str, tmp: str, domain_id: int) -> dict:
+    """Build node ``name`` on ``domain_id``; return {parameter: (type, value, read_only, doc)}."""
     import rclpy
     module, class_name, start = NODES[name]
     prepare(name, tmp)
     args = ['--ros-args'] + [item for key, value in start.items()
                              for item in ('-p', f'{key}:={value.format(tmp=tmp)}')]
-    rclpy.init(args=args, domain_id=99)  # the node classes take the default context
+    rclpy.init(args=args, domain_id=domain_id)  # the node classes take the default context
     try:
         node = getattr(importlib.import_module(f'furuta_ros.nodes.{module}'), class_name)()
         found = {}
@@ -105,8 +107,8 @@ def _cell(text):
 
 def reference() -> str:
     """Build every node in a scratch directory; return the reference."""
-    with tempfile.TemporaryDirectory() as tmp:
-        return render({name: declared(name, tmp) for name in NODES})
+    with tempfile.TemporaryDirectory() as tmp, private_domain() as domain_id:
+        return render({name: declared(name, tmp, domain_id) for name in NODES})
 
 
 if __name__ == '__main__':
