@@ -55,11 +55,34 @@ def test_batched_lqr_runs_equal_the_single_run_simulator():
     assert_runs_equal(batch, plants, controller, x0, 2.0)
 
 
-def test_coulomb_friction_is_refused_for_now():
-    plant = replace(NOMINAL, friction=FrictionParams((0.0, 0.0), (0.1, 0.0), (0.05, 0.0),
-                                                     (0.1, 0.1)))
-    with pytest.raises(ValueError, match='viscous'):
-        BatchPlants.of([plant])
+def test_coulomb_friction_per_run_is_each_plants_own_step():
+    """Per-run Coulomb levels and stiction speeds (the output-error fit's batches)."""
+    rng = np.random.default_rng(4)
+    plants = [replace(NOMINAL, friction=FrictionParams(
+        tuple(rng.uniform(0.0, 0.02, 2)), tuple(static), tuple(dynamic),
+        tuple(rng.uniform(0.02, 0.2, 2))))
+        for static, dynamic in zip(rng.uniform(0.0, 0.01, (12, 2)),
+                                   rng.uniform(0.0, 0.01, (12, 2)))]
+    plants.append(NOMINAL)  # frictionless beside them
+    # Velocities inside, at the edge of and beyond each joint's stiction region.
+    x = np.column_stack((rng.normal(0.0, 1.0, 13), rng.normal(0.0, 1.0, 13),
+                         rng.choice([0.0, 0.01, -0.05, 0.15, -2.0], 13),
+                         rng.choice([0.0, -0.01, 0.08, -0.3, 1.5], 13)))
+    tau0 = rng.normal(0.0, 1.0, 13)
+    batched = np.stack(rk4_step(BatchPlants.of(plants), tuple(x.T), tau0, 0.0, 1e-3), axis=1)
+    for i, plant in enumerate(plants):
+        single = rk4_step(plant, tuple(x[i]), tau0[i], 0.0, 1e-3)
+        assert batched[i] == pytest.approx(single, rel=1e-12, abs=1e-15), i
+
+
+def test_the_array_friction_law_is_the_scalar_one():
+    from furuta_ros.core.plant import friction_torques
+    friction = PlantParams.load('plant_pendulum_length.yaml', 'friction_adams.yaml').friction
+    v = np.linspace(-0.4, 0.4, 20001)  # across both regions of both joints
+    arm, pendulum = friction_torques(friction, v, -0.5 * v)
+    single = np.array([friction_torques(friction, float(s), float(-0.5 * s)) for s in v])
+    assert np.max(np.abs(arm - single[:, 0])) < 1e-17
+    assert np.max(np.abs(pendulum - single[:, 1])) < 1e-17
 
 
 @pytest.mark.simulation

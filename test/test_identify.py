@@ -102,3 +102,36 @@ def test_data_that_determine_nothing_are_refused_with_the_reason():
         identify.fit_linear(uneven, q, effort)
     with pytest.raises(identify.IdentificationError, match=r'\(N, 2\)'):
         identify.fit_linear(t, q[:, 0], effort)
+
+
+def quantise(q, counts=(400, 20480)):
+    """The robot's encoders (hardware/emulator.py): whole counts of 400 and 20480 per turn."""
+    steps = 2.0 * math.pi / np.asarray(counts, dtype=float)
+    return np.floor(q / steps + 1e-9) * steps
+
+
+@pytest.mark.simulation
+def test_output_error_recovers_the_plant_through_the_robots_encoders():
+    """Through encoders as coarse as the robot's, the refinement recovers what the start misses."""
+    from furuta_ros.core import refine
+    from furuta_ros.core.excitation import ExcitationLaw, Signal
+    from furuta_ros.core.simulate import Scenario, simulate
+    files = ('plant_pendulum_length.yaml', 'friction_adams.yaml')
+    plant = PlantParams.load(*files)
+    law = ExcitationLaw(1e-3, Signal('multisine', 0.2, 5.0, 10.0), 2.0, 2.0 * math.pi, 2.5,
+                        1.0, 0.2)
+    result = simulate(plant, law, Scenario(duration_s=30.0, initial_state=(0.0, math.pi, 0, 0),
+                                           fall_limit_rad=math.inf, plant_files=files))
+    effort = np.r_[0.0, result.u[:-1]]
+    segment = refine.Segment(result.t, quantise(result.state[:, :2]), effort,
+                             np.zeros_like(effort))
+    stiction = plant.friction.stiction_velocity_radps
+    start, window, _ = refine.choose_start([segment], stiction_velocity_radps=stiction)
+    assert window > 11  # the coarse arm encoder needs a long smoothing window
+    fit = refine.refine([segment], start.estimate, stiction_velocity_radps=stiction)
+    expected = truth(plant)
+    assert fit.estimate[:5] == pytest.approx(expected[:5], rel=0.02)  # measured: 1.1 %
+    for i in (5, 6, 7, 8):
+        assert fit.estimate[i] == pytest.approx(expected[i], rel=0.1), i  # measured: 5.6 %
+    assert np.all(fit.std > 0.0) and np.all(np.isfinite(fit.correlation))
+    assert fit.rms_rad[0] < 2.0 * math.pi / 400  # within a count of the arm's encoder

@@ -48,8 +48,8 @@ class BatchPlants:
     """
     N plants, as ``rk4_step`` takes them.
 
-    ``k``: the lumped constants, 5 arrays (N,) as PlantParams.k; ``friction``: per-run viscous
-    coefficients (N m s/rad).
+    ``k``: the lumped constants, 5 arrays (N,) as PlantParams.k; ``friction``: FrictionParams
+    whose pairs hold (N,) arrays, one value per run.
 
     Build from PlantParams with :meth:`of`.
     """
@@ -60,16 +60,19 @@ class BatchPlants:
 
     @classmethod
     def of(cls, plants: Sequence[PlantParams]) -> 'BatchPlants':
-        """Stack PlantParams (viscous friction only: Coulomb terms are not batched yet)."""
+        """Stack PlantParams: constants and friction per run (None: frictionless)."""
         k = np.array([p.k for p in plants], dtype=float).T
-        viscous = np.zeros((2, len(plants)))
+        # viscous, static, dynamic, stiction speed; each (2 joints, N runs)
+        table = np.zeros((4, 2, len(plants)))
+        table[3] = FrictionParams.stiction_velocity_radps[0]
         for i, p in enumerate(plants):
             if p.friction is not None:
                 f = p.friction
-                if any(f.coulomb_static_nm) or any(f.coulomb_dynamic_nm):
-                    raise ValueError('batched runs take viscous friction only')
-                viscous[:, i] = f.viscous_nms_per_rad
-        return cls(tuple(k), FrictionParams(viscous_nms_per_rad=(viscous[0], viscous[1])))
+                table[:, :, i] = (f.viscous_nms_per_rad, f.coulomb_static_nm,
+                                  f.coulomb_dynamic_nm, f.stiction_velocity_radps)
+        if not np.any(table[1:3]):  # viscous only: plant._joint_friction's short path
+            return cls(tuple(k), FrictionParams(viscous_nms_per_rad=tuple(table[0])))
+        return cls(tuple(k), FrictionParams(*(tuple(row) for row in table)))
 
     @property
     def size(self) -> int:

@@ -140,22 +140,17 @@ def fit_linear(t_s: np.ndarray, q: np.ndarray, tau0: np.ndarray,
     :param coulomb_speed: per joint, rows of a joint slower than this are left out, rad/s.
     :raises IdentificationError: too few samples, or motion that leaves parameters undetermined.
     """
-    t_s, q = np.asarray(t_s, dtype=float), np.asarray(q, dtype=float)
-    if q.ndim != 2 or q.shape[1] != 2 or len(t_s) != len(q):
-        raise IdentificationError('q must be (N, 2) with one time per sample')
-    if len(t_s) < 4 * window:
-        raise IdentificationError(f'{len(t_s)} samples: identification needs at least '
-                                  f'{4 * window}')
-    h = float(np.median(np.diff(t_s)))
-    if not h > 0.0 or np.max(np.abs(np.diff(t_s) - h)) > 0.01 * h:
-        raise IdentificationError('the samples are not evenly spaced in time')
-    smooth = savitzky_golay(window, 3, 0, h)
-    q = q[:-1]  # the last sample has no period after it
-    (_, d0, dd0), (q1, d1, dd1) = (smoothed_derivatives(q[:, j], h, window) for j in (0, 1))
-    torques = tuple(_apply(smooth, _at_samples(tau)) for tau in (
-        tau0, np.zeros(len(t_s)) if tau1 is None else tau1))
-    rows = regressor(q1, d0, d1, dd0, dd1)
-    kept = (np.abs(d0) > coulomb_speed[0], np.abs(d1) > coulomb_speed[1])
+    return fit_linear_records([(t_s, q, tau0, tau1)], window, coulomb_speed)
+
+
+def fit_linear_records(records, window: int = 11,
+                       coulomb_speed: Sequence[float] = (0.15, 0.15)) -> LinearFit:
+    """Fit the base parameters to several records (t_s, q, tau0, tau1) at once (fit_linear)."""
+    parts = [_rows(*record, window) for record in records]
+    rows = [np.vstack([part[0][j] for part in parts]) for j in (0, 1)]
+    torques = [np.concatenate([part[1][j] for part in parts]) for j in (0, 1)]
+    speeds = [np.concatenate([part[2][j] for part in parts]) for j in (0, 1)]
+    kept = [np.abs(speeds[j]) > coulomb_speed[j] for j in (0, 1)]
     # Each joint's rows weighted by its residual's scale, estimated from an unweighted fit.
     y = [rows[j][kept[j]] for j in (0, 1)]
     b = [torques[j][kept[j]] for j in (0, 1)]
@@ -172,6 +167,25 @@ def fit_linear(t_s: np.ndarray, q: np.ndarray, tau0: np.ndarray,
     covariance = sigma2 * np.linalg.inv(weighted.T @ weighted)
     return LinearFit(theta, covariance, len(weighted),
                      tuple(float(np.sqrt(np.mean(r * r))) for r in residual))
+
+
+def _rows(t_s, q, tau0, tau1, window):
+    """Return one record's regressor rows, smoothed torques and rates, per joint."""
+    t_s, q = np.asarray(t_s, dtype=float), np.asarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 2 or len(t_s) != len(q):
+        raise IdentificationError('q must be (N, 2) with one time per sample')
+    if len(t_s) < 4 * window:
+        raise IdentificationError(f'{len(t_s)} samples: identification needs at least '
+                                  f'{4 * window}')
+    h = float(np.median(np.diff(t_s)))
+    if not h > 0.0 or np.max(np.abs(np.diff(t_s) - h)) > 0.01 * h:
+        raise IdentificationError('the samples are not evenly spaced in time')
+    smooth = savitzky_golay(window, 3, 0, h)
+    q = q[:-1]  # the last sample has no period after it
+    (_, d0, dd0), (q1, d1, dd1) = (smoothed_derivatives(q[:, j], h, window) for j in (0, 1))
+    torques = tuple(_apply(smooth, _at_samples(tau)) for tau in (
+        tau0, np.zeros(len(t_s)) if tau1 is None else tau1))
+    return regressor(q1, d0, d1, dd0, dd1), torques, (d0, d1)
 
 
 def _at_samples(effort):

@@ -230,8 +230,10 @@ def _smooth_step(x, x0, h0, x1, h1):
 
 
 def _joint_friction(v, viscous, static, dynamic, v_s):
-    if not (static or dynamic):  # viscous only: also a run axis (core.batch) takes this path
-        return -viscous * v
+    if not isinstance(static, np.ndarray) and not (static or dynamic):
+        return -viscous * v  # viscous only: also a run axis (core.batch) takes this path
+    if isinstance(v, np.ndarray):
+        return -viscous * v - _coulomb_runs(v, static, dynamic, v_s)
     speed = abs(v)
     if speed <= v_s:
         coulomb = _smooth_step(v, -v_s, -static, v_s, static)
@@ -239,6 +241,24 @@ def _joint_friction(v, viscous, static, dynamic, v_s):
         level = _smooth_step(speed, v_s, static, 1.5 * v_s, dynamic)
         coulomb = level if v > 0.0 else -level
     return -viscous * v - coulomb
+
+
+def _coulomb_runs(v, static, dynamic, v_s):
+    """
+    Return the Coulomb term of ``_joint_friction`` for arrays (per-run coefficients or not).
+
+    Branch-free, and equal to the scalar law (test_plant.py): each of its two steps is
+    constant outside its own region, at sign(v) * static, so their sum less that constant is
+    the law. Its own function because the scalar path, the 1 kHz plant, branches at half the
+    cost.
+    """
+    def step(x, x0, h0, x1, h1):
+        s = np.clip((x - x0) / (x1 - x0), 0.0, 1.0)
+        return h0 + (h1 - h0) * s * s * (3.0 - 2.0 * s)
+
+    sign = np.sign(v)
+    return (step(v, -v_s, -static, v_s, static)
+            + sign * step(np.abs(v), v_s, static, 1.5 * v_s, dynamic) - sign * static)
 
 
 def friction_torques(friction, dq0, dq1):

@@ -35,6 +35,9 @@ follows it; any other controller refuses it with a warning and runs on unchanged
 (furuta_ros.core.controllers.swingup: energy swing-up from hanging, the catch, swing-up again
 after a fall; ``swingup.*`` parameters); ``~/swing_up`` (std_srvs/Trigger) then leaves the
 balancer and pumps at once. ``mode: balance`` (the default) is the paper's: balance only.
+``mode: excitation`` drives the arm about hanging by the test signal of ``excitation.*`` within
+its limits, and ``mode: dither`` adds that signal to the balance controller's command
+(furuta_ros.core.excitation; for system identification, docs/identification.md).
 """
 
 from collections import deque
@@ -55,14 +58,15 @@ from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, InvalidMessage, JO
 from ..core.contract import ns_from_stamp, REFERENCE_TOPIC, state_from_joint_state, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD, spec_value, SWINGUP_SPECS, TORQUE_LIMIT_MAX_NM
 from ..core.controllers import (
-    CONTROLLER_TYPES, make_controller, make_swingup, PARAMETER_PREFIX, PARAMETER_SPECS)
+    CONTROLLER_TYPES, EXCITATION_SPECS, make_controller, make_dithered, make_excitation,
+    make_swingup, PARAMETER_PREFIX, PARAMETER_SPECS)
 from ..core.params import load_parameters, ParameterError, require_choice, require_float
 from ..core.params import require_int
 from ..core.plant import DEFAULT_PLANT_FILE, FRICTION_DEFAULTS, PlantParams
 from ..core.plausibility import sampling_rate_bound, StampGate, StateBounds, TorqueBlockWatch
 
 
-MODES = ('balance', 'swingup')
+MODES = ('balance', 'swingup', 'excitation', 'dither')
 
 
 class ControllerNode(Node):
@@ -96,6 +100,11 @@ class ControllerNode(Node):
         self.mode = require_choice(values, 'mode', MODES)
         if self.mode == 'swingup':
             self.controller = make_swingup(self.controller, values, plant)
+        elif self.mode == 'dither':
+            self.controller = make_dithered(self.controller, values)
+        elif self.mode == 'excitation':
+            self.controller = make_excitation(values, 1.0 / rate,
+                                              self.controller.max_torque_nm)
         self._prefix = PARAMETER_PREFIX[self.controller_type]
         self._warnings = ThrottledWarnings(self.get_logger())
         self._recoveries = 0
@@ -139,8 +148,10 @@ class ControllerNode(Node):
         add = parameters.add
 
         add('controller_type', 'dual_ann', f'one of {", ".join(CONTROLLER_TYPES)}')
-        add('mode', 'balance', 'balance (the paper: balance only) or swingup (swing up from '
-                               'hanging, catch with controller_type, again after a fall)')
+        add('mode', 'balance', 'balance (the paper: balance only), swingup (swing up from '
+                               'hanging, catch with controller_type, again after a fall), '
+                               'excitation (excitation.* about hanging, for identification) '
+                               'or dither (controller_type plus the excitation signal)')
         rate = add('rate_hz', 1000.0, 'nominal control rate, Hz (the period when stamps give '
                                       'none)')
         add('max_torque_nm', 50.0, f'output saturation, N m, in (0, {TORQUE_LIMIT_MAX_NM:g}]',
@@ -167,10 +178,11 @@ class ControllerNode(Node):
                 name = f'{prefix}.{spec.name}'
                 add(name, spec.default, spec.description, read_only=not spec.runtime)
                 self._specs[name] = spec
-        for spec in SWINGUP_SPECS:
-            name = f'swingup.{spec.name}'
-            add(name, spec.default, spec.description, read_only=not spec.runtime)
-            self._specs[name] = spec
+        for prefix, specs in (('swingup', SWINGUP_SPECS), ('excitation', EXCITATION_SPECS)):
+            for spec in specs:
+                name = f'{prefix}.{spec.name}'
+                add(name, spec.default, spec.description, read_only=not spec.runtime)
+                self._specs[name] = spec
         for name, value in load_parameters([DEFAULT_PLANT_FILE], 'controller').items():
             add(name, value, 'plant model, used by lqr and the swing-up only')
         # A plant file may carry friction (QUBE-Servo 2), and run.py passes friction_adams.yaml
@@ -349,7 +361,7 @@ class ControllerNode(Node):
         for kwarg, value in updates:
             if kwarg == 'max_torque_nm':
                 self.controller.max_torque_nm = float(value)
-                if self.mode == 'swingup':
+                if self.mode in ('swingup', 'dither'):
                     self.controller.balance.max_torque_nm = float(value)
             else:
                 self.controller.set_gain(kwarg, value)

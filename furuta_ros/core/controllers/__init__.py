@@ -147,6 +147,32 @@ SWINGUP_SPECS = (
               runtime=False),
 )
 
+# The excitation's parameters (``mode: excitation`` and ``mode: dither``), under the prefix
+# ``excitation`` (furuta_ros.core.excitation; docs/identification.md).
+EXCITATION_SPECS = (
+    Spec('signal', 'signal', 'choice', 0, 0, 'multisine', 'test signal: multisine, chirp, prbs '
+         'or none (0 N m: a free oscillation)', ('multisine', 'chirp', 'prbs', 'none')),
+    _f('amplitude_nm', 0.1, 'peak of the signal, N m (the torque stays within it, plus the '
+       'arm centring)', high=TORQUE_LIMIT_MAX_NM, runtime=False),
+    _positive('f_min_hz', 0.2, 'lowest frequency of the signal, Hz', high=1e3, runtime=False),
+    _positive('f_max_hz', 5.0, 'highest frequency, Hz (a PRBS holds each bit 1 / f_max_hz)',
+              high=1e3, runtime=False),
+    _positive('period_s', 20.0, "the multisine's period (its harmonics are of 1 / period_s), "
+              "the chirp's sweep, s", high=3600.0, runtime=False),
+    Spec('components', 'components', 'int', 1, 200, 12, 'sines of the multisine'),
+    Spec('seed', 'seed', 'int', 0, 2 ** 31 - 1, 0, "shifts the PRBS and the multisine's phases"),
+    _positive('arm_limit_rad', math.pi, 'beyond this |arm angle| the signal pauses, rad',
+              high=ARM_ANGLE_MAX_RAD, runtime=False),
+    _positive('swing_limit_rad', 2.0, 'beyond this swing from hanging the signal pauses, rad',
+              high=math.pi, runtime=False),
+    _f('arm_kp_nm_per_rad', 0.0, 'arm centring while exciting, N m per rad (0: none)',
+       runtime=False),
+    _f('arm_kd_nms_per_rad', 0.0, 'arm damping while exciting, N m s per rad (0: none)',
+       runtime=False),
+    _f('ramp_s', 1.0, 'the amplitude rises linearly over this time, s', high=60.0,
+       runtime=False),
+)
+
 PARAMETER_SPECS = {
     'dual_ann': _DUAL_ANN, 'sign': _DUAL_ANN, 'shl': _DUAL_ANN,
     'moreno': _MORENO, 'sicard': _SICARD, 'lqr': _LQR,
@@ -253,6 +279,39 @@ def make_swingup(balance, params, plant):
         raise ParameterError(f'swingup: {error}') from error
 
 
+def _excitation_values(params):
+    values = section(params, 'excitation')
+    unknown = sorted(set(values) - {spec.name for spec in EXCITATION_SPECS})
+    if unknown:
+        raise ParameterError(f'unknown excitation parameters: {unknown}')
+    return {spec.name: _value(spec, values) for spec in EXCITATION_SPECS}
+
+
+def _signal(v):
+    from ..excitation import Signal
+    try:
+        return Signal(v['signal'], v['f_min_hz'], v['f_max_hz'], v['period_s'], v['components'],
+                      v['seed'])
+    except ValueError as error:
+        raise ParameterError(f'excitation: {error}') from error
+
+
+def make_excitation(params, dt_s, max_torque_nm):
+    """Return the excitation law of ``excitation.*`` (``mode: excitation``)."""
+    from ..excitation import ExcitationLaw
+    v = _excitation_values(params)
+    return ExcitationLaw(dt_s, _signal(v), v['amplitude_nm'], v['arm_limit_rad'],
+                         v['swing_limit_rad'], v['arm_kp_nm_per_rad'], v['arm_kd_nms_per_rad'],
+                         v['ramp_s'], max_torque_nm=max_torque_nm)
+
+
+def make_dithered(balance, params):
+    """Return ``balance`` with the signal of ``excitation.*`` added (``mode: dither``)."""
+    from ..excitation import Dithered
+    v = _excitation_values(params)
+    return Dithered(balance, _signal(v), v['amplitude_nm'])
+
+
 def load_controller(controller_type, dt_s, plant=None, files=(DEFAULT_CONTROLLER_FILE,),
                     **overrides):
     """Build a controller from parameter files (names in ``config/`` or paths)."""
@@ -260,6 +319,6 @@ def load_controller(controller_type, dt_s, plant=None, files=(DEFAULT_CONTROLLER
                            **overrides)
 
 
-__all__ = ['CONTROLLER_TYPES', 'Controller', 'DualANN', 'LQR', 'Moreno', 'PARAMETER_SPECS',
-           'Sicard', 'SWINGUP_SPECS', 'controller_kwargs', 'load_controller', 'make_controller',
-           'make_swingup']
+__all__ = ['CONTROLLER_TYPES', 'Controller', 'DualANN', 'EXCITATION_SPECS', 'LQR', 'Moreno',
+           'PARAMETER_SPECS', 'Sicard', 'SWINGUP_SPECS', 'controller_kwargs', 'load_controller',
+           'make_controller', 'make_dithered', 'make_excitation', 'make_swingup']

@@ -1,0 +1,471 @@
+"""
+Output-error refinement of the base parameters: simulated windows fitted to measured angles.
+
+The linear start (core.identify.fit_linear) differentiates the measured angles twice, which a
+coarse encoder (the robot's arm: 400 counts per revolution) turns into noise and the smoothing
+into bias. This fit compares angles only: the record is cut into windows of ``window_s``; each
+window is simulated by the plant's own RK4 (core.plant.rk4_step over a run axis, one run per
+window) from its own initial state, under the recorded torques, and the parameters and the
+windows' initial states are fitted by scipy.optimize.least_squares to the measured angles.
+Windows, rather than one long simulation, because a swinging pendulum is chaotic: a long run
+diverges from the record for any parameter error at all.
+
+The parameters are fitted as (I0, b, c, J1, e) and the four friction coefficients, each >= 0,
+so that every estimate is a physical plant (I0 = a - c^2 / b and J1 = d - b, core.identify).
+The model's friction is core.plant's law, its static and dynamic Coulomb levels fitted and
+the stiction speed given (``stiction_velocity_radps``: a plant's file, or a guess).
+
+Intervals: the covariance from the Jacobian at the optimum, ``s^2 (J^T J)^-1`` with s^2 the
+weighted residual variance, treats the residuals as independent; within a window they are
+not (a quantised angle stays on one count). A block bootstrap over windows (a Gauss-Newton
+step at the optimum for each resample of the windows) measures the scatter with that
+correlation; the reported standard deviation is the larger of the two.
+"""
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .batch import BatchPlants
+from .identify import BASE_PARAMETERS, IdentificationError, savitzky_golay
+from .plant import FrictionParams, rk4_step
+
+# What the output error fits: the base parameters and each joint's static (stiction) level,
+# which the linear start cannot see (it leaves out the rows inside the stiction region).
+PARAMETERS = BASE_PARAMETERS + ('static_arm', 'static_pendulum')
+COUNT = len(PARAMETERS)
+# The fitted coordinates: physical inertias instead of a and d (each bounded below by 0).
+FIT_COORDINATES = ('arm_inertia', 'b', 'c', 'pendulum_inertia', 'e') + PARAMETERS[5:]
+# Samples of each window compared with the record: every RESIDUAL_STRIDE-th (neighbours at
+# 1 kHz carry nearly the same information, and the Jacobian stays small).
+RESIDUAL_STRIDE = 5
+# The residual of a window whose simulation diverged (in units of the joint's scale).
+DIVERGED = 1e6
+
+
+@dataclass(frozen=True)
+class Segment:
+    """
+    A contiguous, evenly sampled stretch of a record.
+
+    :param t_s: (N,) sample times; ``q``: (N, 2) angles; ``tau0``, ``tau1``: (N,) the torques
+        applied over the period that ended at each sample (/joint_states' effort).
+    :param source: where it came from (a bag and its time range), for the report.
+    """
+
+    t_s: np.ndarray
+    q: np.ndarray
+    tau0: np.ndarray
+    tau1: np.ndarray
+    source: str = ''
+
+    @property
+    def h_s(self) -> float:
+        """Return the sampling period."""
+        return float(np.median(np.diff(self.t_s)))
+
+    @property
+    def duration_s(self) -> float:
+        """Return the time the segment spans."""
+        return float(self.t_s[-1] - self.t_s[0])
+
+
+@dataclass
+class Windows:
+    """The windows of some segments, as arrays with the window axis last (a run axis)."""
+
+    h_s: float
+    x0: np.ndarray  # (4, n) initial states estimated from the record
+    tau0: np.ndarray  # (steps, n) the torque of each period
+    tau1: np.ndarray
+    q: np.ndarray  # (steps + 1, 2, n) the measured angles
+    sources: list
+
+    @property
+    def count(self) -> int:
+        """Return the number of windows."""
+        return self.x0.shape[1]
+
+
+def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 21) -> Windows:
+    """
+    Cut the segments into windows of ``window_s`` (the remainder of each is left out).
+
+    A window's initial state: its angles and rates at its first sample from a centred
+    Savitzky-Golay fit of ``smoothing`` samples (a start for the fit, which refines it).
+    """
+    h = segments[0].h_s
+    steps = int(round(window_s / h))
+    half = smoothing // 2
+    taps = [savitzky_golay(smoothing, 2, r, h) for r in (0, 1)]
+    x0, tau0, tau1, q, sources = [], [], [], [], []
+    for segment in segments:
+        if abs(segment.h_s - h) > 1e-3 * h:
+            raise IdentificationError('the records are sampled at different rates')
+        n = len(segment.t_s)
+        for start in range(half, n - steps - 1, steps):
+            around = segment.q[start - half:start + half + 1]
+            position, rate = (taps[r] @ around for r in (0, 1))
+            x0.append(np.r_[position, rate])
+            # The period from sample k to k + 1 applied the effort recorded at k + 1.
+            tau0.append(segment.tau0[start + 1:start + steps + 1])
+            tau1.append(segment.tau1[start + 1:start + steps + 1])
+            q.append(segment.q[start:start + steps + 1])
+            sources.append((segment.source, float(segment.t_s[start])))
+    if not x0:
+        raise IdentificationError(f'no window of {window_s:g} s fits in the records')
+    return Windows(h, np.array(x0).T, np.array(tau0).T, np.array(tau1).T,
+                   np.moveaxis(np.array(q), 0, -1), sources)
+
+
+def base_from_coordinates(p: np.ndarray) -> np.ndarray:
+    """Return the PARAMETERS (a, b, c, d, e, friction...) of fit coordinates ``p``."""
+    inertia0, b, c, inertia1, e = p[:5]
+    return np.concatenate(([inertia0 + c * c / b, b, c, inertia1 + b, e], p[5:]))
+
+
+def coordinates_from_base(theta: np.ndarray) -> np.ndarray:
+    """
+    Return the fit coordinates of PARAMETERS (clipped to the physical region).
+
+    Nine values (the base parameters, as the linear start gives them) take each static level
+    equal to the dynamic one.
+    """
+    theta = np.asarray(theta, dtype=float)
+    if len(theta) == len(BASE_PARAMETERS):
+        theta = np.concatenate((theta, theta[[6, 8]]))
+    a, b, c, d, e = theta[:5]
+    b = max(b, 1e-12)
+    return np.concatenate(([max(a - c * c / b, 0.0), b, c, max(d - b, 0.0), e],
+                           np.maximum(theta[5:], 0.0)))
+
+
+def _map_jacobian(p):
+    """Return d(PARAMETERS)/d(coordinates) at ``p``."""
+    _, b, c, _, _ = p[:5]
+    jac = np.eye(len(p))
+    jac[0, 1] = -c * c / (b * b)
+    jac[0, 2] = 2.0 * c / b
+    jac[3, 1] = 1.0
+    return jac
+
+
+def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: np.ndarray,
+                     h_s: float, stiction_velocity_radps: Sequence[float]) -> np.ndarray:
+    """
+    Return the angles (steps + 1, 2, runs) of windows simulated under their torques.
+
+    :param theta: (COUNT, runs) PARAMETERS per run, or (COUNT,) for all; ``x0``: (4, runs).
+    """
+    runs = x0.shape[1]
+    theta = np.broadcast_to(np.asarray(theta, dtype=float).reshape(COUNT, -1), (COUNT, runs))
+    ones = np.ones(runs)
+    plants = BatchPlants(tuple(theta[:5]), FrictionParams(
+        viscous_nms_per_rad=(theta[5], theta[7]), coulomb_static_nm=(theta[9], theta[10]),
+        coulomb_dynamic_nm=(theta[6], theta[8]),
+        stiction_velocity_radps=tuple(v * ones for v in stiction_velocity_radps)))
+    steps = tau0.shape[0]
+    q = np.empty((steps + 1, 2, runs))
+    x = tuple(x0)
+    q[0] = x[0], x[1]
+    for k in range(steps):
+        x = rk4_step(plants, x, tau0[k], tau1[k], h_s)
+        q[k + 1] = x[0], x[1]
+    return q
+
+
+@dataclass(frozen=True)
+class OutputErrorFit:
+    """
+    The refined base parameters and their statistics.
+
+    :param estimate: (COUNT,) in PARAMETERS order; ``covariance`` from the Jacobian;
+        ``bootstrap_std`` from the block bootstrap; ``std`` the larger of the two.
+    :param rms_rad: per joint, the RMS of the angle residual; ``windows``, ``window_s``.
+    """
+
+    estimate: np.ndarray
+    covariance: np.ndarray
+    bootstrap_std: np.ndarray
+    rms_rad: tuple
+    windows: int
+    window_s: float
+    iterations: int
+    stiction_velocity_radps: tuple
+
+    @property
+    def jacobian_std(self) -> np.ndarray:
+        """Return the standard deviations of the Jacobian's covariance."""
+        return np.sqrt(np.diag(self.covariance))
+
+    @property
+    def std(self) -> np.ndarray:
+        """Return the reported standard deviations: the larger of Jacobian and bootstrap."""
+        return np.maximum(self.jacobian_std, self.bootstrap_std)
+
+    @property
+    def correlation(self) -> np.ndarray:
+        """Return the estimates' correlation matrix (from the Jacobian)."""
+        std = np.where(self.jacobian_std > 0.0, self.jacobian_std, 1.0)
+        return self.covariance / np.outer(std, std)
+
+    def as_dict(self) -> dict:
+        """Return {name: value} in PARAMETERS order."""
+        return dict(zip(PARAMETERS, map(float, self.estimate)))
+
+
+class _Problem:
+    """
+    The residual over the parameters alone, the windows' initial states projected out.
+
+    Variable projection (Golub and Pereyra; Kaufman's Jacobian): each window's initial state
+    is a nuisance, 4 values that only that window's rows see. For parameters ``p`` the
+    residual is the one left after the best initial states, to first order: from a batch
+    simulated at the current initial states with the Jacobian's variants, each window's
+    Gauss-Newton step in its state (a 4 x 4 solve) is taken, and the residual and the
+    parameters' Jacobian are projected onto the complement of the states' columns. The
+    states move by that step for the next call, so that at convergence the projection is
+    exact. least_squares then fits COUNT parameters, not COUNT + 4 per window.
+    """
+
+    def __init__(self, windows, scale_rad, stiction):
+        self.w = windows
+        self.x0 = windows.x0.copy()
+        self.stiction = tuple(stiction)
+        self.scale = np.asarray(scale_rad, dtype=float)
+        self.rows = slice(RESIDUAL_STRIDE, None, RESIDUAL_STRIDE)
+        self.measured = windows.q[self.rows]
+        self._cached = None
+        self.best_cost = np.inf
+
+    def residual(self, p):
+        """Return the projected residual at ``p``; its Jacobian is computed on the way."""
+        jac_p, jac_x, r = self.jacobian(p, self.x0)
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(jac_p))
+                and np.all(np.isfinite(jac_x))):
+            # A simulation that diverged: a residual larger than any, so that the step is
+            # refused, and the initial states stay.
+            self._cached = (p.copy(), np.zeros((r.size, COUNT)))
+            return np.full(r.size, DIVERGED)
+        projected_r, projected_jac, step = _project(jac_p, jac_x, r, self.w.count)
+        cost = float(projected_r @ projected_r)
+        if cost < self.best_cost:  # the states follow the best parameters seen so far
+            self.best_cost = cost
+            self.x0 = self.x0 + step
+        self._cached = (p.copy(), projected_jac)
+        return projected_r
+
+    def jac(self, p):
+        """Return the projected Jacobian at ``p`` (from the residual's batch when there)."""
+        if self._cached is None or not np.array_equal(self._cached[0], p):
+            self.residual(p)
+        return self._cached[1]
+
+    def settle(self, p, passes=2):
+        """Take the initial states to their optimum for ``p``; return the exact parts."""
+        for _ in range(passes):
+            jac_p, jac_x, r = self.jacobian(p, self.x0)
+            self.x0 = self.x0 + _project(jac_p, jac_x, r, self.w.count)[2]
+        return self.jacobian(p, self.x0)
+
+    def _residual(self, q):
+        return ((q - self.measured) / self.scale[None, :, None]).ravel()
+
+    def jacobian(self, p, x0):
+        """
+        Return (d r / d p, d r / d x0 of each row's own window, r) by forward differences.
+
+        One batch: 1 + COUNT + 4 runs per window. A batch's cost is its steps' numpy overhead
+        more than its runs, so the variants cost little more than the residual alone.
+        """
+        n = self.w.count
+        variants = 1 + COUNT + 4
+        steps_p = 1e-6 * np.maximum(np.abs(p), 1e-3 * np.max(np.abs(p[:5])))
+        steps_p[5:] = 1e-6 * np.maximum(np.abs(p[5:]), 1e-6)
+        steps_x = np.array([1e-6, 1e-6, 1e-5, 1e-5])
+        coordinates = np.repeat(p[:, None], variants, axis=1)
+        for i in range(COUNT):
+            coordinates[i, 1 + i] += steps_p[i]
+        states = np.repeat(x0[:, None, :], variants, axis=1)  # (4, variants, n)
+        for i in range(4):
+            states[i, 1 + COUNT + i] += steps_x[i]
+        theta = np.stack([base_from_coordinates(c) for c in coordinates.T], axis=1)
+        theta_runs = np.repeat(theta, n, axis=1)  # variant-major: run = variant * n + window
+        q = simulate_windows(theta_runs, states.reshape(4, variants * n),
+                             np.tile(self.w.tau0, variants), np.tile(self.w.tau1, variants),
+                             self.w.h_s, self.stiction)[self.rows]
+        q = q.reshape(q.shape[0], 2, variants, n)
+        base = self._residual(q[:, :, 0])
+        jac_p = np.stack([(self._residual(q[:, :, 1 + i]) - base) / steps_p[i]
+                          for i in range(COUNT)], axis=1)
+        # Row r's derivative by its own window's initial state (the others do not move it).
+        jac_x = np.stack([(self._residual(q[:, :, 1 + COUNT + i]) - base) / steps_x[i]
+                          for i in range(4)], axis=1)
+        return jac_p, jac_x, base
+
+
+def _by_window(matrix, windows):
+    """Return (windows, rows of one window, columns) of a (rows, columns) matrix."""
+    return matrix.reshape(-1, windows, matrix.shape[-1]).transpose(1, 0, 2)
+
+
+def _project(jac_p, jac_x, r, windows):
+    """
+    Return (P r, P J_p, the states' Gauss-Newton step (4, windows)).
+
+    P removes, window by window, what that window's initial state can explain.
+    """
+    jx = _by_window(jac_x, windows)  # (n, m, 4)
+    jp = _by_window(jac_p, windows)
+    rw = r.reshape(-1, windows).T  # (n, m)
+    normal = np.einsum('wri,wrj->wij', jx, jx)
+    # A little Levenberg-Marquardt damping: a window whose state the record hardly
+    # determines (a joint at rest in its stiction) takes a small step, not a wild one.
+    normal = normal + (1e-3 * np.einsum('wii->wi', normal)[:, :, None] + 1e-12) * np.eye(4)
+    step = -np.linalg.solve(normal, np.einsum('wri,wr->wi', jx, rw)[:, :, None])[:, :, 0]
+    along = np.linalg.solve(normal, np.einsum('wri,wrj->wij', jx, jp))  # (n, 4, COUNT)
+    projected_r = rw + np.einsum('wri,wi->wr', jx, step)
+    projected_jac = jp - np.einsum('wri,wij->wrj', jx, along)
+    return (projected_r.T.ravel(), projected_jac.transpose(1, 0, 2).reshape(-1, COUNT),
+            step.T)
+
+
+def refine(segments: Sequence[Segment], start: np.ndarray,
+           window_s: Sequence[float] = (0.1, 0.25, 0.5),
+           stiction_velocity_radps: Sequence[float] = (0.05, 0.05), bootstrap: int = 200,
+           seed: int = 0, max_iterations: int = 25) -> OutputErrorFit:
+    """
+    Refine ``start`` (the 9 base parameters, or all PARAMETERS) by output error in windows.
+
+    :param window_s: the window lengths of successive fits, each from the last one's estimate:
+        short windows are nearly linear in the parameters, so they converge from a poor start
+        (a coarse encoder's linear fit); long ones see the slow terms (friction) better. The
+        statistics are the last fit's.
+    :param bootstrap: resamples of the block bootstrap (0: none, the Jacobian's only).
+    """
+    from scipy.optimize import least_squares
+    estimate = np.asarray(start, dtype=float)
+    evaluations = 0
+    for length in window_s:
+        windows = cut_windows(segments, length)
+        if windows.count < 3:
+            raise IdentificationError(f'{windows.count} windows of {length:g} s: the '
+                                      'output-error fit needs at least 3')
+        p0 = coordinates_from_base(estimate)
+        problem = _Problem(windows, _joint_scales(windows, p0, stiction_velocity_radps),
+                           stiction_velocity_radps)
+        lower = np.zeros(COUNT)
+        lower[[1, 4]] = 1e-12  # b and e divide
+        result = least_squares(problem.residual, np.maximum(p0, lower), jac=problem.jac,
+                               bounds=(lower, np.inf), x_scale='jac', max_nfev=max_iterations,
+                               xtol=1e-8, ftol=1e-8)
+        evaluations += result.nfev
+        estimate = base_from_coordinates(result.x)
+    jac_p, jac_x, residual = problem.settle(result.x)
+    return _statistics(problem, result.x, jac_p, jac_x, residual, window_s[-1], evaluations,
+                       bootstrap, seed)
+
+
+def _joint_scales(windows, p, stiction_velocity_radps):
+    """
+    Return each joint's residual scale at coordinates ``p``: the weights of the fit.
+
+    The joints' angles differ in scale and resolution (the robot's arm encoder is 50 times
+    coarser than its pendulum's), so each is weighted by its own misfit.
+    """
+    error = simulate_windows(base_from_coordinates(p)[:, None], windows.x0, windows.tau0,
+                             windows.tau1, windows.h_s, stiction_velocity_radps) - windows.q
+    with np.errstate(all='ignore'):
+        scale = np.sqrt(np.mean(error ** 2, axis=(0, 2)))
+    if not np.all(np.isfinite(scale)):
+        scale = np.std(windows.q, axis=(0, 2))
+    return np.maximum(scale, 1e-9)
+
+
+def _window_blocks(jac_p, jac_x, residual, windows):
+    """
+    Return each window's reduced normal matrix (n, COUNT, COUNT) and gradient (n, COUNT).
+
+    Its initial state eliminated (Schur complement): ``S_w = A_w - B_w C_w^-1 B_w^T`` and
+    ``s_w = g_w - B_w C_w^-1 h_w`` with A, B, C the blocks of J_w^T J_w and g, h of J_w^T r_w.
+    Weighting a window by c multiplies both by c, so a resample of the windows is a weighted
+    sum of these.
+    """
+    jp, jx = _by_window(jac_p, windows), _by_window(jac_x, windows)
+    r = residual.reshape(-1, windows).T
+    a = np.einsum('wri,wrj->wij', jp, jp)
+    b = np.einsum('wri,wrj->wij', jp, jx)
+    c = np.einsum('wri,wrj->wij', jx, jx)
+    g = np.einsum('wri,wr->wi', jp, r)
+    h = np.einsum('wri,wr->wi', jx, r)
+    c_inv_bt = np.linalg.solve(c, b.transpose(0, 2, 1))
+    c_inv_h = np.linalg.solve(c, h[:, :, None])[:, :, 0]
+    return a - b @ c_inv_bt, g - np.einsum('wij,wj->wi', b, c_inv_h)
+
+
+def _statistics(problem, p, jac_p, jac_x, residual, window_s, iterations, bootstrap, seed):
+    n = problem.w.count
+    dof = max(residual.size - COUNT - 4 * n, 1)
+    sigma2 = float(residual @ residual) / dof
+    normal, gradient = _window_blocks(jac_p, jac_x, residual, n)
+    mapping = _map_jacobian(p)
+    covariance = mapping @ (sigma2 * np.linalg.pinv(normal.sum(axis=0))) @ mapping.T
+    boot_std = np.zeros(COUNT)
+    if bootstrap > 1:
+        rng = np.random.default_rng(seed)
+        weights = np.stack([np.bincount(rng.integers(0, n, n), minlength=n)
+                            for _ in range(bootstrap)]).astype(float)
+        # One Gauss-Newton step from the optimum on each resample: its shift of the estimate.
+        shifts = np.stack([-np.linalg.lstsq(np.tensordot(c, normal, 1), c @ gradient,
+                                            rcond=None)[0] for c in weights])
+        boot_std = np.std(shifts @ mapping.T, axis=0, ddof=1)
+    r = residual.reshape(-1, 2, n) * problem.scale[None, :, None]
+    rms = tuple(float(np.sqrt(np.mean(r[:, j] ** 2))) for j in (0, 1))
+    return OutputErrorFit(base_from_coordinates(p), covariance, boot_std, rms, n, window_s,
+                          iterations, problem.stiction)
+
+
+# The Savitzky-Golay windows (samples) the linear start is tried with: from +-5 ms, right for a
+# fine encoder at 1 kHz, to +-160 ms for a coarse one, whose second differences are noise.
+START_WINDOWS = (11, 21, 41, 81, 161, 321)
+
+
+def choose_start(segments: Sequence[Segment], window_s: float = 0.5,
+                 stiction_velocity_radps: Sequence[float] = (0.05, 0.05),
+                 smoothing_windows: Sequence[int] = START_WINDOWS):
+    """
+    Return (LinearFit, its window, the RMS residual per joint) of the best linear start.
+
+    Each smoothing window gives a linear fit; the one whose simulated windows follow the
+    record best (the output error of the refinement, with the record's initial states) is
+    the start. A coarse encoder needs a long window, a fast plant a short one; the record
+    tells which.
+    """
+    from .identify import fit_linear_records
+    windows = cut_windows(segments, window_s)
+    records = [(s.t_s, s.q, s.tau0, s.tau1) for s in segments]
+    best, errors = None, []
+    for smoothing in smoothing_windows:
+        try:
+            fit = fit_linear_records(records, smoothing)
+        except IdentificationError as error:
+            errors.append(str(error))
+            continue
+        theta = base_from_coordinates(coordinates_from_base(fit.estimate))
+        if theta[1] <= 1e-12 or theta[4] <= 1e-12:
+            continue
+        q = simulate_windows(theta[:, None], windows.x0, windows.tau0, windows.tau1,
+                             windows.h_s, stiction_velocity_radps)
+        with np.errstate(all='ignore'):
+            error = q - windows.q
+            rms = np.sqrt(np.mean(error * error, axis=(0, 2)) / np.mean(
+                (windows.q - windows.q.mean(axis=0)) ** 2, axis=(0, 2)))
+        score = float(np.sum(rms)) if np.all(np.isfinite(rms)) else np.inf
+        if best is None or score < best[0]:
+            best = (score, fit, smoothing)
+    if best is None or not np.isfinite(best[0]):
+        raise IdentificationError(errors[0] if errors else 'no linear start simulates the '
+                                                           'record: the data are not a motion '
+                                                           'of eq. (1)')
+    return best[1], best[2], best[0]
