@@ -26,6 +26,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <!-- The mcap library (recorder, bag reader) has no rosdep key of its own; this key installs
        mcap-ros2-support from PyPI, which requires mcap (>= 1.6 for its 0.6 release). -->
   <exec_depend>mcap-ros2-support</exec_depend>
@@ -40,7 +41,6 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-sympy</test_depend>
-  <test_depend>python3-scipy</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
 
   <export>

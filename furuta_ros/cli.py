@@ -99,6 +99,11 @@ def _analyze(args):
     return 0
 
 
+def _identify(args):
+    from .analysis.identification import main as identify_main
+    return identify_main(args)
+
+
 def _bag(args):
     from .bag.reader import BagError, BagReader
     try:
@@ -155,6 +160,9 @@ def build_parser():
                      help='a reading of Table 1, or qube_servo2 (its plant, 10 V motor and '
                           'controller_qube_servo2.yaml gains)')
     run.add_argument('--friction', action='store_true', help='add the ADAMS friction model')
+    run.add_argument('--plant', metavar='FILE',
+                     help="a plant parameter file in place of the reading's, for every node "
+                          "(furuta-ros identify's plant_identified.yaml)")
     run.add_argument('--motor', help='config/motor_<MOTOR>.yaml for the simulator (default: '
                                      "the reading's own; none: an ideal torque source)")
     run.add_argument('--params-file', action='append', default=[], metavar='FILE',
@@ -178,6 +186,27 @@ def build_parser():
                          help='leave out chunks whose CRC fails, and report how many, instead '
                               'of refusing the bag')
     analyze.set_defaults(handler=_analyze)
+
+    identify = commands.add_parser(
+        'identify', help='identify the plant from excitation bags',
+        description='Fit the base parameters of eq. (1) and the friction of each joint to '
+                    'bags recorded under excitation (docs/identification.md); replay held-out '
+                    'data through the identified and the nominal plant. Writes '
+                    'plant_identified.yaml, identification.json and report.md into --out.')
+    identify.add_argument('bag', nargs='+', help='bag directories, .mcap files or directories '
+                                                 'of bags')
+    identify.add_argument('--out', default='out/identification', help='output directory')
+    identify.add_argument('--nominal', nargs='+', metavar='FILE',
+                          help='the nominal plant to compare with (parameter files; default: '
+                               'the one the bags name, else plant_pendulum_length.yaml)')
+    identify.add_argument('--stiction-velocity', nargs=2, type=float, metavar=('ARM', 'PEND'),
+                          help="the model's stiction speeds, rad/s (default: the nominal "
+                               "plant's, raised until an RK4 step of the record is stable)")
+    identify.add_argument('--bootstrap', type=int, default=200,
+                          help='resamples of the block bootstrap (0: none)')
+    identify.add_argument('--seed', type=int, default=0, help='seed of the bootstrap')
+    identify.add_argument('--no-figures', action='store_true')
+    identify.set_defaults(handler=_identify)
 
     bag = commands.add_parser('bag', help='inspect or repair an MCAP bag',
                               description='info: topics, types and counts of a bag. repair: '

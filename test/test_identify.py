@@ -105,14 +105,14 @@ def test_data_that_determine_nothing_are_refused_with_the_reason():
 
 
 def quantise(q, counts=(400, 20480)):
-    """The robot's encoders (hardware/emulator.py): whole counts of 400 and 20480 per turn."""
+    """Return what the robot's encoders count (hardware/emulator.py): 400 and 20480 a turn."""
     steps = 2.0 * math.pi / np.asarray(counts, dtype=float)
     return np.floor(q / steps + 1e-9) * steps
 
 
 @pytest.mark.simulation
 def test_output_error_recovers_the_plant_through_the_robots_encoders():
-    """Through encoders as coarse as the robot's, the refinement recovers what the start misses."""
+    """Recover the plant through encoders as coarse as the robot's (the start cannot)."""
     from furuta_ros.core import refine
     from furuta_ros.core.excitation import ExcitationLaw, Signal
     from furuta_ros.core.simulate import Scenario, simulate

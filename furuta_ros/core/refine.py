@@ -152,11 +152,12 @@ def _map_jacobian(p):
 
 
 def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: np.ndarray,
-                     h_s: float, stiction_velocity_radps: Sequence[float]) -> np.ndarray:
+                     h_s: float, stiction_velocity_radps: Sequence[float], rates: bool = False):
     """
     Return the angles (steps + 1, 2, runs) of windows simulated under their torques.
 
     :param theta: (COUNT, runs) PARAMETERS per run, or (COUNT,) for all; ``x0``: (4, runs).
+    :param rates: also return the rates, (angles, rates).
     """
     runs = x0.shape[1]
     theta = np.broadcast_to(np.asarray(theta, dtype=float).reshape(COUNT, -1), (COUNT, runs))
@@ -167,12 +168,15 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
         stiction_velocity_radps=tuple(v * ones for v in stiction_velocity_radps)))
     steps = tau0.shape[0]
     q = np.empty((steps + 1, 2, runs))
+    dq = np.empty((steps + 1, 2, runs)) if rates else None
     x = tuple(x0)
-    q[0] = x[0], x[1]
-    for k in range(steps):
-        x = rk4_step(plants, x, tau0[k], tau1[k], h_s)
-        q[k + 1] = x[0], x[1]
-    return q
+    for k in range(steps + 1):
+        q[k] = x[0], x[1]
+        if rates:
+            dq[k] = x[2], x[3]
+        if k < steps:
+            x = rk4_step(plants, x, tau0[k], tau1[k], h_s)
+    return (q, dq) if rates else q
 
 
 @dataclass(frozen=True)

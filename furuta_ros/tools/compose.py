@@ -128,12 +128,14 @@ def _config_names(prefix):
     return [n for n in os.listdir(config_dir()) if n.startswith(prefix) and n.endswith('.yaml')]
 
 
-def reading_files(reading, friction=False, motor=None):
+def reading_files(reading, friction=False, motor=None, plant_file=None):
     """
     Return (plant files for all nodes, the simulator's own, the controller's own).
 
     :param motor: a ``config/motor_<motor>.yaml`` for the simulator; None: the reading's own
         (the QUBE's 10 V motor, none for Table 1's readings).
+    :param plant_file: a plant parameter file (``furuta-ros identify``'s) in place of the
+        reading's plant, for every node.
     """
     if reading == QUBE:
         plant, simulator, controller = (('plant_qube_servo2.yaml',), ('motor_qube_servo2.yaml',),
@@ -142,6 +144,8 @@ def reading_files(reading, friction=False, motor=None):
         if reading not in READINGS:
             raise ParameterError(f'unknown reading {reading!r}: one of {list(RUN_READINGS)}')
         plant, simulator, controller = (plant_reading_file(reading),), (), ()
+    if plant_file is not None:
+        plant = (config_path(plant_file),)
     if friction:
         plant += ('friction_adams.yaml',)
     if motor is not None:
@@ -171,7 +175,7 @@ def _check(controller, mode, duration_s):
 
 def sim_graph(scenario='nominal', controller='dual_ann', mode='realtime', duration_s=None,
               reading=READINGS[0], friction=False, motor=None, params_files=(), record=None,
-              custom_data=(), extra=None, remaps=None, supervised=False):
+              custom_data=(), extra=None, remaps=None, supervised=False, plant_file=None):
     """
     Return the NodeSpecs of one simulated run, the plant last.
 
@@ -182,11 +186,13 @@ def sim_graph(scenario='nominal', controller='dual_ann', mode='realtime', durati
     :param extra: {node name: {parameter: value}}, applied last of all.
     :param remaps: {node name: ((from, to), ...)}.
     :param supervised: ``furuta-ros run``'s collector also subscribes to /joint_states.
+    :param plant_file: a plant parameter file in place of the reading's (reading_files).
     """
     _check(controller, mode, duration_s)
     scenario_path = scenario_file(scenario)
     user = tuple(config_path(path) for path in params_files)
-    plant_files, simulator_files, controller_files = reading_files(reading, friction, motor)
+    plant_files, simulator_files, controller_files = reading_files(reading, friction, motor,
+                                                                   plant_file)
     lockstep = mode == 'lockstep'
     extra, remaps = extra or {}, remaps or {}
     tracking = bool(load_parameters([scenario_path], 'arm_reference'))
@@ -218,6 +224,8 @@ def sim_graph(scenario='nominal', controller='dual_ann', mode='realtime', durati
         name = os.path.splitext(os.path.basename(scenario))[0]
         custom = [f'scenario={name}', f'controller={controller}', f'mode={mode}',
                   f'reading={reading}', f'friction={str(friction).lower()}', *custom_data]
+        if plant_file is not None:
+            custom.append(f'plant={os.path.abspath(plant_file)}')
         # The recorder closes the bag by itself once the stream has stopped: whatever it
         # still had to take from DDS when the plant finished is then in the bag.
         nodes.insert(0, NodeSpec('recorder', user, {

@@ -57,10 +57,10 @@ class RunOutcome:
 
 def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                 reading=READINGS[0], friction=False, extra=None, record=None, motor=None,
-                params_files=()):
+                params_files=(), plant_file=None):
     """Return the NodeSpecs of one ``furuta-ros run`` (compose.sim_graph, supervised)."""
     return sim_graph(scenario, controller, mode, duration_s, reading, friction, motor,
-                     params_files, record, extra=extra, supervised=True)
+                     params_files, record, extra=extra, supervised=True, plant_file=plant_file)
 
 
 def outcome(graph, scenario, controller, mode, reading, expected_states=None):
@@ -141,10 +141,10 @@ def lost_messages(recorded, published):
 
 def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                  reading=READINGS[0], friction=False, extra=None, stream=None, log_dir=None,
-                 domain_id=None, record=None, motor=None, params_files=()):
+                 domain_id=None, record=None, motor=None, params_files=(), plant_file=None):
     """Run one scenario through the graph (recorded into ``record`` if given)."""
     nodes = graph_nodes(scenario, controller, mode, duration_s, reading, friction, extra,
-                        record, motor, params_files)
+                        record, motor, params_files, plant_file)
     plant = plant_of(nodes).parameters()
     duration = plant.get('duration_s', 10.0)
     # duration 0 runs until Ctrl-C: no deadline then.
@@ -167,7 +167,7 @@ def main(args):
     result = run_scenario(args.scenario, args.controller, args.mode, args.duration,
                           args.reading, args.friction, stream=sys.stderr, log_dir=args.out,
                           record=args.record, motor=args.motor,
-                          params_files=tuple(args.params_file))
+                          params_files=tuple(args.params_file), plant_file=args.plant)
     row = result.row()
     failed = failures(result)
     if failed:

@@ -1,0 +1,22 @@
+# Excitation of the Armandpl/furuta robot for system identification (docs/identification.md):
+# load after config/hardware_driver.yaml (hardware.launch.py params_file:=...), with the
+# pendulum hanging still. The multisine of 0.02 N m swings upstream's pendulum about 1 rad
+# (its arm needs 100 times less torque than the paper's: config/plant_armandpl.yaml).
+controller:
+  ros__parameters:
+    mode: excitation
+    max_torque_nm: 0.1
+    excitation:
+      signal: multisine
+      amplitude_nm: 0.02
+      f_min_hz: 0.2
+      f_max_hz: 5.0
+      period_s: 10.0
+      arm_limit_rad: 3.141592653589793   # half a turn each way, inside the driver's soft limit
+      swing_limit_rad: 2.5
+      arm_kp_nm_per_rad: 0.005
+      arm_kd_nms_per_rad: 0.0005
+hardware_driver:
+  ros__parameters:
+    # The gate opens once the pendulum hangs still, and stays open (docs/hardware.md).
+    torque_gate: catch_or_hanging

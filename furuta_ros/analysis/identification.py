@@ -1,0 +1,423 @@
+"""
+``furuta-ros identify``: excitation bags into an identified plant, its intervals and a replay.
+
+Each bag's /joint_states (furuta_ros.analysis.bags: angles, and in effort the torques applied
+over each period) is cut into blocks; every fourth block is held out of the fit. On the rest,
+the linear start (core.identify) and the output-error refinement (core.refine) give the base
+parameters of eq. (1) and each joint's friction, with intervals. The held-out blocks are
+replayed through the identified plant and through the nominal one, window by window from the
+recorded states, and their errors compared.
+
+Writes, into the output directory:
+
+- ``plant_identified.yaml``: a parameter file in the form of ``config/plant_*.yaml``, for every
+  node and the offline simulator (``furuta-ros run --plant``);
+- ``identification.json``: estimates, intervals, correlation, fit statistics, the bags and
+  segments used and held out, the replay's errors;
+- ``report.md`` and its figures.
+"""
+
+from dataclasses import dataclass
+import datetime
+import json
+import math
+import os
+import sys
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .bags import find_bags, load_bag
+from ..bag.reader import BagError
+from ..core import refine
+from ..core.contract import COMMAND_TOPIC
+from ..core.identify import BASE_PARAMETERS, IdentificationError, physical
+from ..core.params import config_path, ParameterError
+from ..core.plant import check_step, DEFAULT_PLANT_FILE, FrictionParams, PlantParams
+
+# Every HOLDOUT_EVERY-th block of BLOCK_S is held out of the fit, for the replay.
+BLOCK_S = 5.0
+HOLDOUT_EVERY = 4
+# The shortest record the fit takes: its windows need room, and a few seconds of excitation.
+MIN_SECONDS = 8.0
+# The replay's windows (each from the recorded state at its start).
+REPLAY_WINDOW_S = 0.5
+# The torque must move: below this RMS over the record, the arm row determines nothing.
+MIN_TORQUE_RMS_NM = 1e-6
+# A record whose commanded torque exceeds what was applied in this share of its samples was
+# clipped: the applied torque there is the limit, and the law that asked for more is unseen.
+MAX_CLIPPED_SHARE = 0.2
+# Two-sided 95 % interval of a normal estimate.
+Z95 = 1.959964
+
+
+@dataclass
+class Record:
+    """One bag, as the fit sees it."""
+
+    bag: str
+    t_s: np.ndarray
+    q: np.ndarray  # (N, 2), the pendulum angle unwrapped (the contract wraps it)
+    velocity: np.ndarray  # (N, 2) as recorded
+    tau0: np.ndarray
+    tau1: np.ndarray
+    custom: dict
+
+
+def read_record(bag: str) -> Record:
+    """Read a bag's state stream into a Record; IdentificationError for what it lacks."""
+    run = load_bag(bag)
+    if len(run.t) < 2:
+        raise IdentificationError(f'{bag}: {len(run.t)} state(s): nothing to identify')
+    q = run.state[:, :2].copy()
+    q[:, 1] = np.unwrap(q[:, 1])
+    record = Record(bag, run.t, q, run.state[:, 2:].copy(), run.applied[:, 0].copy(),
+                    run.applied[:, 1].copy(), run.custom)
+    _check_excitation(record, run)
+    return record
+
+
+def _check_excitation(record, run):
+    """Refuse, in one line, a record that determines nothing or shows the limit only."""
+    duration = record.t_s[-1] - record.t_s[0]
+    if duration < MIN_SECONDS:
+        raise IdentificationError(f'{record.bag}: {duration:.2f} s of states; identification '
+                                  f'needs at least {MIN_SECONDS:g} s of excitation')
+    rms = float(np.sqrt(np.mean(record.tau0 ** 2)))
+    if rms < MIN_TORQUE_RMS_NM:
+        raise IdentificationError(
+            f'{record.bag}: the arm torque is zero throughout (RMS {rms:.2g} N m): without a '
+            'known torque the motion fixes only ratios of the parameters, not their scale '
+            '(record an excitation: mode excitation, docs/identification.md)')
+    swing = float(np.ptp(record.q[:, 1]))
+    if swing < 0.05:
+        raise IdentificationError(
+            f'{record.bag}: the pendulum moved {swing:.3g} rad in all: b, d and e are not '
+            'seen (excite harder or longer)')
+    clipped = _clipped_share(record, run)
+    if clipped is not None and clipped > MAX_CLIPPED_SHARE:
+        raise IdentificationError(
+            f'{record.bag}: the command exceeded the applied torque in {100 * clipped:.0f} % '
+            f'of the states (saturated): lower excitation.amplitude_nm below the torque limit')
+
+
+def _clipped_share(record, run):
+    """Return the share of states whose applied torque fell short of the command, or None."""
+    if not run.counts.get(COMMAND_TOPIC):
+        return None
+    from ..bag.reader import BagReader
+    with BagReader(record.bag) as reader:
+        commands = np.array([_command_value(p) for p in reader.payloads(COMMAND_TOPIC)])
+    applied = np.abs(record.tau0[1:])
+    n = min(len(commands), len(applied))
+    if n == 0:
+        return None
+    wanted = np.abs(commands[:n])
+    return float(np.mean(wanted > applied[:n] + 1e-9 + 1e-6 * wanted))
+
+
+def _command_value(payload):
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    data = deserialize_message(payload, Float64MultiArray).data
+    return float(data[0]) if len(data) else 0.0
+
+
+def segments_of(record: Record):
+    """
+    Return (fit segments, held-out segments) of a record.
+
+    The record is split at gaps in its stamps (a lost state: the windows need even sampling),
+    then into blocks of about BLOCK_S; every HOLDOUT_EVERY-th block is held out.
+    """
+    h = float(np.median(np.diff(record.t_s)))
+    breaks = np.flatnonzero(np.diff(record.t_s) > 1.5 * h) + 1
+    fit, held = [], []
+    for piece in np.split(np.arange(len(record.t_s)), breaks):
+        if len(piece) < 2:
+            continue
+        blocks = max(int(round((record.t_s[piece[-1]] - record.t_s[piece[0]]) / BLOCK_S)),
+                     HOLDOUT_EVERY)
+        for k, block in enumerate(np.array_split(piece, blocks)):
+            segment = refine.Segment(record.t_s[block], record.q[block], record.tau0[block],
+                                     record.tau1[block],
+                                     f'{record.bag} [{record.t_s[block[0]]:.3f}, '
+                                     f'{record.t_s[block[-1]]:.3f}] s')
+            (held if k % HOLDOUT_EVERY == HOLDOUT_EVERY - 1 else fit).append(segment)
+    return fit, held
+
+
+def nominal_plant(records: Sequence[Record], files: Sequence[str] = ()) -> tuple:
+    """Return (files, PlantParams) of the nominal plant: given, or named by the bags."""
+    if not files:
+        custom = records[0].custom
+        reading = custom.get('reading')
+        files = [f'plant_{reading}.yaml'] if reading else [DEFAULT_PLANT_FILE]
+        if custom.get('mode') == 'hardware':
+            files = ['plant_armandpl.yaml']
+        if custom.get('friction') == 'true':
+            files.append('friction_adams.yaml')
+    files = [config_path(f) for f in files]
+    return files, PlantParams.load(*files)
+
+
+def model_stiction(nominal: PlantParams, start: np.ndarray, h_s: float,
+                   given: Optional[Sequence[float]] = None) -> tuple:
+    """
+    Return the model's stiction speeds: given, else the nominal plant's, made RK4-stable.
+
+    The smooth Coulomb law rises by 1.5 static / v_s N m per rad/s: a v_s that small makes the
+    model stiffer than an RK4 step of the record resolves (core.plant.check_step), and its
+    windows diverge. Each joint's v_s is raised until the start's plant is stable at h_s.
+    """
+    if given is not None:
+        return tuple(float(v) for v in given)
+    friction = nominal.friction
+    speeds = np.array(friction.stiction_velocity_radps if friction else (0.05, 0.05), float)
+    theta = refine.base_from_coordinates(refine.coordinates_from_base(start))
+    for _ in range(60):
+        plant = _plant_of(theta, nominal, speeds)
+        try:
+            check_step(plant, h_s / 0.8)  # a margin below the stability bound
+            break
+        except ParameterError:  # too stiff
+            speeds = speeds * 1.25
+    return tuple(float(v) for v in speeds)
+
+
+def _plant_of(theta, nominal, stiction):
+    """Return PlantParams of the PARAMETERS ``theta`` (m0 and g from the nominal plant)."""
+    base = dict(zip(BASE_PARAMETERS, map(float, theta[:9])))
+    values = physical(base, nominal.gravity_mps2)
+    friction = FrictionParams(
+        (float(theta[5]), float(theta[7])), (float(theta[9]), float(theta[10])),
+        (float(theta[6]), float(theta[8])), tuple(float(v) for v in stiction))
+    return PlantParams(reading='identified', arm_mass_kg=nominal.arm_mass_kg,
+                       gravity_mps2=nominal.gravity_mps2, friction=friction,
+                       **{k: max(v, 0.0) for k, v in values.items()})
+
+
+def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S) -> dict:
+    """
+    Return the RMS error per state of ``plant`` replaying the segments' recorded torques.
+
+    Window by window, from the state the record shows at each window's start, as the fit
+    does; angles against the record, rates against the record's smoothed derivative.
+    """
+    windows = refine.cut_windows(segments, window_s)
+    f = plant.friction or FrictionParams()
+    theta = np.array(list(plant.k) + [f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
+                                      f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1],
+                                      f.coulomb_static_nm[0], f.coulomb_static_nm[1]])
+    q, dq = refine.simulate_windows(theta, windows.x0, windows.tau0, windows.tau1, windows.h_s,
+                                    f.stiction_velocity_radps, rates=True)
+    measured_rate = np.gradient(windows.q, windows.h_s, axis=0)
+    with np.errstate(all='ignore'):
+        errors = [q[:, 0] - windows.q[:, 0], q[:, 1] - windows.q[:, 1],
+                  dq[:, 0] - measured_rate[:, 0], dq[:, 1] - measured_rate[:, 1]]
+        rms = [float(np.sqrt(np.mean(e * e))) for e in errors]
+    names = ('q0_rad', 'q1_rad', 'dq0_radps', 'dq1_radps')
+    return {'windows': windows.count, 'window_s': window_s,
+            **{name: (value if math.isfinite(value) else None)
+               for name, value in zip(names, rms)}}, (windows, q)
+
+
+def identify(bags: Sequence[str], out_dir: str, nominal_files: Sequence[str] = (),
+             stiction: Optional[Sequence[float]] = None, bootstrap: int = 200, seed: int = 0,
+             figures: bool = True) -> dict:
+    """Identify the plant of the bags at ``bags``; write the files; return the results."""
+    paths = [bag for path in bags for bag in find_bags(path)]
+    records = [read_record(bag) for bag in paths]
+    fit_segments, held_segments = [], []
+    for record in records:
+        fit, held = segments_of(record)
+        fit_segments += fit
+        held_segments += held
+    files, nominal = nominal_plant(records, nominal_files)
+    h = fit_segments[0].h_s
+    start, smoothing, _ = refine.choose_start(fit_segments, stiction_velocity_radps=(
+        nominal.friction.stiction_velocity_radps if nominal.friction else (0.05, 0.05)))
+    speeds = model_stiction(nominal, start.estimate, h, stiction)
+    fit = refine.refine(fit_segments, start.estimate, stiction_velocity_radps=speeds,
+                        bootstrap=bootstrap, seed=seed)
+    identified = _plant_of(fit.estimate, nominal, speeds)
+    validation = {'identified': replay(identified, held_segments)[0],
+                  'nominal': replay(nominal, held_segments)[0]}
+    results = _results(paths, records, fit_segments, held_segments, files, nominal, start,
+                       smoothing, fit, identified, validation)
+    os.makedirs(out_dir, exist_ok=True)
+    write_plant_file(identified, results, os.path.join(out_dir, 'plant_identified.yaml'))
+    with open(os.path.join(out_dir, 'identification.json'), 'w', encoding='utf-8') as handle:
+        json.dump(results, handle, indent=1)
+    figure_files = _figures(identified, nominal, held_segments, out_dir) if figures else []
+    _write_report(results, figure_files, os.path.join(out_dir, 'report.md'))
+    return results
+
+
+def _verdict(validation):
+    """Return whether the identified model replays the held-out data better than nominal."""
+    def score(row):
+        values = [row[k] for k in ('q0_rad', 'q1_rad')]
+        return math.inf if None in values else sum(values)
+    better = score(validation['identified']) <= score(validation['nominal'])
+    return 'better than nominal' if better else 'WORSE than nominal'
+
+
+def _results(paths, records, fit_segments, held_segments, files, nominal, start, smoothing,
+             fit, identified, validation):
+    names = refine.PARAMETERS
+    std = fit.std
+    estimates = {name: {'value': float(v), 'std': float(s), 'jacobian_std': float(j),
+                        'bootstrap_std': float(b),
+                        'interval_95': [float(v - Z95 * s), float(v + Z95 * s)]}
+                 for name, v, s, j, b in zip(names, fit.estimate, std, fit.jacobian_std,
+                                             fit.bootstrap_std)}
+    return {
+        'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+        'bags': paths,
+        'fit_segments': [s.source for s in fit_segments],
+        'held_out_segments': [s.source for s in held_segments],
+        'samples': int(sum(len(r.t_s) for r in records)),
+        'nominal_files': [os.path.basename(f) for f in files],
+        'parameters': estimates,
+        'physical': {k: float(v) for k, v in physical(
+            fit.as_dict(), nominal.gravity_mps2).items()},
+        'correlation': {'names': list(names),
+                        'matrix': np.round(fit.correlation, 4).tolist()},
+        'linear_start': {'smoothing_window': smoothing,
+                         'estimate': dict(zip(BASE_PARAMETERS, map(float, start.estimate)))},
+        'fit': {'windows': fit.windows, 'window_s': fit.window_s,
+                'evaluations': fit.iterations, 'rms_rad': list(fit.rms_rad),
+                'stiction_velocity_radps': list(fit.stiction_velocity_radps)},
+        'validation': {**validation, 'verdict': _verdict(validation)},
+        'identified_plant': _plant_dict(identified),
+        'nominal_plant': _plant_dict(nominal),
+    }
+
+
+def _plant_dict(plant):
+    fields = ('arm_mass_kg', 'arm_length_m', 'arm_inertia_kgm2', 'pendulum_mass_kg',
+              'pendulum_com_m', 'pendulum_inertia_kgm2', 'gravity_mps2')
+    return {'k': list(plant.k), **{f: getattr(plant, f) for f in fields}}
+
+
+def write_plant_file(plant: PlantParams, results: dict, path: str) -> None:
+    """Write ``plant`` as a parameter file in the form of config/plant_*.yaml."""
+    f = plant.friction
+    pair = (lambda values: f'[{values[0]:.9g}, {values[1]:.9g}]')
+    lines = [
+        f'# Identified by furuta-ros identify on {results["created"]} from:',
+        *[f'#   {bag}' for bag in results['bags']],
+        '# Base parameters a, b, c, d, e of eq. (1) and friction: identification.json (with',
+        '# their intervals). The arm mass enters eq. (1) only through I0 and is not',
+        "# identifiable: it is the nominal plant's (" + ', '.join(results['nominal_files'])
+        + ').',
+        "# The stiction speeds are the model's, not identified.",
+        '/**:',
+        '  ros__parameters:',
+        '    plant:',
+        '      reading: identified',
+        f'      arm_mass_kg: {plant.arm_mass_kg:.9g}',
+        f'      arm_length_m: {plant.arm_length_m:.9g}',
+        f'      arm_inertia_kgm2: {plant.arm_inertia_kgm2:.9g}',
+        f'      pendulum_mass_kg: {plant.pendulum_mass_kg:.9g}',
+        f'      pendulum_com_m: {plant.pendulum_com_m:.9g}',
+        f'      pendulum_inertia_kgm2: {plant.pendulum_inertia_kgm2:.9g}',
+        f'      gravity_mps2: {plant.gravity_mps2:.9g}',
+        '    friction:',
+        '      enabled: true',
+        f'      viscous_nms_per_rad: {pair(f.viscous_nms_per_rad)}',
+        f'      coulomb_static_nm: {pair(f.coulomb_static_nm)}',
+        f'      coulomb_dynamic_nm: {pair(f.coulomb_dynamic_nm)}',
+        f'      stiction_velocity_radps: {pair(f.stiction_velocity_radps)}',
+    ]
+    with open(path, 'w', encoding='utf-8') as handle:
+        handle.write('\n'.join(lines) + '\n')
+
+
+def _figures(identified, nominal, held_segments, out_dir):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    _, (windows, q_id) = replay(identified, held_segments)
+    _, (_, q_nom) = replay(nominal, held_segments)
+    shown = min(windows.count, 6)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    t = np.arange(windows.q.shape[0]) * windows.h_s
+    for j, (ax, label) in enumerate(zip(axes, ('q0 (rad)', 'q1 (rad)'))):
+        for w in range(shown):
+            offset = w * (t[-1] + 0.05)
+            ax.plot(t + offset, windows.q[:, j, w], 'k', lw=1.5,
+                    label='measured' if w == 0 else None)
+            ax.plot(t + offset, q_id[:, j, w], 'C0', lw=1, label='identified' if w == 0 else None)
+            ax.plot(t + offset, q_nom[:, j, w], 'C3--', lw=1,
+                    label='nominal' if w == 0 else None)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc='best')
+    axes[-1].set_xlabel(f'held-out windows of {REPLAY_WINDOW_S:g} s, side by side (s)')
+    fig.suptitle('Replay of held-out data: measured, identified and nominal plant')
+    fig.tight_layout()
+    path = os.path.join(out_dir, 'replay.png')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return ['replay.png']
+
+
+def _write_report(results, figure_files, path):
+    p = results['parameters']
+    lines = ['# System identification', '',
+             f'Bags: {", ".join(results["bags"])} ({results["samples"]} states); '
+             f'{len(results["fit_segments"])} segments fitted, '
+             f'{len(results["held_out_segments"])} held out. Nominal plant: '
+             f'{", ".join(results["nominal_files"])}.', '',
+             '## Estimates', '',
+             '| parameter | value | std (reported) | Jacobian std | bootstrap std | '
+             '95 % interval |', '|---|---|---|---|---|---|']
+    for name, row in p.items():
+        low, high = row['interval_95']
+        lines.append(f'| {name} | {row["value"]:.6g} | {row["std"]:.3g} | '
+                     f'{row["jacobian_std"]:.3g} | {row["bootstrap_std"]:.3g} | '
+                     f'[{low:.6g}, {high:.6g}] |')
+    fit = results['fit']
+    lines += ['', f'Output error over {fit["windows"]} windows of {fit["window_s"]:g} s '
+                  f'({fit["evaluations"]} evaluations); RMS angle residual '
+                  f'{fit["rms_rad"][0]:.3g} rad (arm), {fit["rms_rad"][1]:.3g} rad '
+                  f'(pendulum). Linear start: smoothing window '
+                  f'{results["linear_start"]["smoothing_window"]} samples. Model stiction '
+                  f'speeds (not identified): {fit["stiction_velocity_radps"]} rad/s.', '',
+              '## Physical parameters', '',
+              '| parameter | value |', '|---|---|']
+    lines += [f'| {k} | {v:.6g} |' for k, v in results['physical'].items()]
+    lines += ['', 'The arm mass enters eq. (1) only through I0: not identifiable.', '',
+              '## Replay of held-out data', '',
+              '| plant | windows | q0 RMSE (rad) | q1 RMSE (rad) | dq0 RMSE (rad/s) | '
+              'dq1 RMSE (rad/s) |', '|---|---|---|---|---|---|']
+    for name in ('identified', 'nominal'):
+        row = results['validation'][name]
+        cells = ' | '.join('-' if row[k] is None else f'{row[k]:.4g}'
+                           for k in ('q0_rad', 'q1_rad', 'dq0_radps', 'dq1_radps'))
+        lines.append(f'| {name} | {row["windows"]} | {cells} |')
+    lines += ['', f'The identified plant replays the held-out data '
+                  f'**{results["validation"]["verdict"]}**.', '']
+    lines += [f'![{name}]({name})' for name in figure_files]
+    with open(path, 'w', encoding='utf-8') as handle:
+        handle.write('\n'.join(lines) + '\n')
+
+
+def main(args) -> int:
+    """Handle ``furuta-ros identify``; return the exit code."""
+    try:
+        results = identify(args.bag, args.out, args.nominal or (), args.stiction_velocity,
+                           args.bootstrap, args.seed, figures=not args.no_figures)
+    except (IdentificationError, BagError, FileNotFoundError) as error:
+        print(f'furuta-ros identify: error: {error}', file=sys.stderr)
+        return 2
+    verdict = results['validation']['verdict']
+    print(f'identified from {len(results["bags"])} bag(s): wrote {args.out}/'
+          f'plant_identified.yaml, identification.json, report.md; replay of held-out data: '
+          f'{verdict}')
+    return 0
+
+
+__all__ = ['identify', 'main', 'read_record', 'replay', 'segments_of', 'write_plant_file']
