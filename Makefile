@@ -10,7 +10,8 @@ STAMP := $(VENV)/.installed
 ROS2TOOLS ?= $(wildcard ../shared/ros2tools/install.sh)
 ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
-.PHONY: demo test test-fast test-tier bench bench-graph bench-bag bench-batch bench-flood lint clean
+.PHONY: demo test test-fast test-tier bench bench-graph bench-bag bench-batch bench-flood \
+	bench-identify lint clean
 
 # test/mcap_js: Foxglove's MCAP and CDR readers under Node, an independent reader of the bags
 # (npm ci from its lock file; without npm the tests that use it fail, saying so).
@@ -54,6 +55,9 @@ bench-bag: $(STAMP)
 
 bench-batch: $(STAMP)
 	$(PY) bench/bench_batch.py
+
+bench-identify: $(STAMP)
+	$(PY) bench/bench_identify.py
 
 bench-flood: $(STAMP)
 	$(PY) bench/bench_flood.py

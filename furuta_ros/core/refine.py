@@ -40,6 +40,8 @@ FIT_COORDINATES = ('arm_inertia', 'b', 'c', 'pendulum_inertia', 'e') + PARAMETER
 # Samples of each window compared with the record: every RESIDUAL_STRIDE-th (neighbours at
 # 1 kHz carry nearly the same information, and the Jacobian stays small).
 RESIDUAL_STRIDE = 5
+# The evaluations of each fit but the last (core.refine.refine's window lengths).
+EARLY_EVALUATIONS = 10
 # The residual of a window whose simulation diverged (in units of the joint's scale).
 DIVERGED = 1e6
 
@@ -361,9 +363,13 @@ def refine(segments: Sequence[Segment], start: np.ndarray,
                            stiction_velocity_radps)
         lower = np.zeros(COUNT)
         lower[[1, 4]] = 1e-12  # b and e divide
+        last = length == window_s[-1]
+        # The earlier fits only bring the estimate near: loose tolerances, few evaluations.
+        tolerance = 1e-8 if last else 1e-4
         result = least_squares(problem.residual, np.maximum(p0, lower), jac=problem.jac,
-                               bounds=(lower, np.inf), x_scale='jac', max_nfev=max_iterations,
-                               xtol=1e-8, ftol=1e-8)
+                               bounds=(lower, np.inf), x_scale='jac',
+                               max_nfev=max_iterations if last else EARLY_EVALUATIONS,
+                               xtol=tolerance, ftol=tolerance)
         evaluations += result.nfev
         estimate = base_from_coordinates(result.x)
     jac_p, jac_x, residual = problem.settle(result.x)
