@@ -35,7 +35,12 @@ def _swingup(args):
 
 def _robustness(args):
     from .analysis.robustness import run_robustness
-    run_robustness(args.out, runs=args.runs, seed=args.seed, figures=not args.no_figures)
+    try:
+        run_robustness(args.out, runs=args.runs, seed=args.seed, figures=not args.no_figures,
+                       plant_files=tuple(args.plant or ()), region=args.region)
+    except (ValueError, FileNotFoundError, OSError) as error:
+        print(f'furuta-ros experiment robustness: error: {error}', file=sys.stderr)
+        return 2
     return _wrote(args, 'robustness')
 
 
@@ -58,6 +63,12 @@ def _robustness_options(parser):
     parser.add_argument('--runs', type=int, default=1000, help='runs per controller (one '
                                                                'batch each)')
     parser.add_argument('--seed', type=int, default=0, help='seed of the draws')
+    parser.add_argument('--plant', nargs='+', metavar='FILE',
+                        help="the nominal plant (parameter files; furuta-ros identify's "
+                             'plant_identified.yaml), default plant_pendulum_length.yaml')
+    parser.add_argument('--region', metavar='JSON',
+                        help="draw the plants from furuta-ros identify's identification.json "
+                             '(its confidence region) instead of +-20 %% about the nominal')
 
 
 # name -> (help, its own options, handler). Each writes report.md, results.json and figures.

@@ -41,3 +41,45 @@ def test_the_draws_cover_the_ranges_the_study_names():
     assert set(np.unique(conditions.delays)) == {0, 1, 2, 3}
     assert 3.0 <= conditions.pulse_start_s.min() and conditions.pulse_start_s.max() <= 7.0
     assert 0.25 <= conditions.pulse_torque_nm.min() and conditions.pulse_torque_nm.max() <= 0.75
+
+
+def identification_json(path, plant, relative_std=0.01):
+    """Write an identification.json as furuta-ros identify does: estimates, std, correlation."""
+    from furuta_ros.core.refine import PARAMETERS
+    f = plant.friction
+    values = list(plant.k) + [f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
+                              f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1],
+                              f.coulomb_static_nm[0], f.coulomb_static_nm[1]]
+    correlation = np.eye(len(PARAMETERS))
+    correlation[1, 4] = correlation[4, 1] = 0.9  # b and e move together
+    path.write_text(json.dumps({
+        'parameters': {n: {'value': v, 'std': relative_std * v} for n, v in zip(PARAMETERS,
+                                                                                 values)},
+        'correlation': {'names': list(PARAMETERS), 'matrix': correlation.tolist()},
+        'fit': {'stiction_velocity_radps': list(f.stiction_velocity_radps)}}))
+    return str(path)
+
+
+@pytest.mark.simulation
+def test_plants_are_drawn_from_an_identifications_confidence_region(tmp_path):
+    from furuta_ros.analysis.robustness import region_plants
+    from furuta_ros.core.plant import PlantParams
+    plant = PlantParams.load('plant_uniform_rods.yaml', 'friction_adams.yaml')
+    region = identification_json(tmp_path / 'identification.json', plant)
+    drawn = region_plants(region, 2000, 0, plant)
+    k = np.array([p.k for p in drawn])
+    assert np.mean(k, axis=0) == pytest.approx(plant.k, rel=2e-3)
+    assert np.std(k, axis=0) / np.array(plant.k) == pytest.approx(0.01, rel=0.1)
+    assert np.corrcoef(k[:, 1], k[:, 4])[0, 1] == pytest.approx(0.9, abs=0.03)
+    dynamic = np.array([p.friction.coulomb_dynamic_nm[0] for p in drawn])
+    assert np.mean(dynamic) == pytest.approx(plant.friction.coulomb_dynamic_nm[0], rel=2e-3)
+    summary = run_robustness(str(tmp_path / 'out'), runs=16, duration_s=2.0, figures=False,
+                             stream=io.StringIO(), controllers=('lqr',), region=region,
+                             plant_files=('plant_uniform_rods.yaml', 'friction_adams.yaml'))
+    assert summary['lqr']['success_rate'] == 1.0
+    saved = json.loads((tmp_path / 'out' / 'results.json').read_text())
+    assert saved['region'] == region and saved['plant_files'][0] == 'plant_uniform_rods.yaml'
+    broken = tmp_path / 'broken.json'
+    broken.write_text('{"parameters": {}}')
+    with pytest.raises(ValueError, match='not an identification.json'):
+        region_plants(str(broken), 10, 0, plant)

@@ -176,25 +176,13 @@ def model_stiction(nominal: PlantParams, start: np.ndarray, h_s: float,
     speeds = np.array(friction.stiction_velocity_radps if friction else (0.05, 0.05), float)
     theta = refine.base_from_coordinates(refine.coordinates_from_base(start))
     for _ in range(60):
-        plant = _plant_of(theta, nominal, speeds)
+        plant = refine.plant_of(theta, nominal, speeds)
         try:
             check_step(plant, h_s / 0.8)  # a margin below the stability bound
             break
         except ParameterError:  # too stiff
             speeds = speeds * 1.25
     return tuple(float(v) for v in speeds)
-
-
-def _plant_of(theta, nominal, stiction):
-    """Return PlantParams of the PARAMETERS ``theta`` (m0 and g from the nominal plant)."""
-    base = dict(zip(BASE_PARAMETERS, map(float, theta[:9])))
-    values = physical(base, nominal.gravity_mps2)
-    friction = FrictionParams(
-        (float(theta[5]), float(theta[7])), (float(theta[9]), float(theta[10])),
-        (float(theta[6]), float(theta[8])), tuple(float(v) for v in stiction))
-    return PlantParams(reading='identified', arm_mass_kg=nominal.arm_mass_kg,
-                       gravity_mps2=nominal.gravity_mps2, friction=friction,
-                       **{k: max(v, 0.0) for k, v in values.items()})
 
 
 def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S) -> dict:
@@ -240,7 +228,7 @@ def identify(bags: Sequence[str], out_dir: str, nominal_files: Sequence[str] = (
     speeds = model_stiction(nominal, start.estimate, h, stiction)
     fit = refine.refine(fit_segments, start.estimate, stiction_velocity_radps=speeds,
                         bootstrap=bootstrap, seed=seed)
-    identified = _plant_of(fit.estimate, nominal, speeds)
+    identified = refine.plant_of(fit.estimate, nominal, speeds)
     validation = {'identified': replay(identified, held_segments)[0],
                   'nominal': replay(nominal, held_segments)[0]}
     results = _results(paths, records, fit_segments, held_segments, files, nominal, start,

@@ -11,6 +11,11 @@ results.json, report.md and robustness.png.
 
 What decides: the same draws run again without the pulse (plants, delay and noise only), and
 with the pulse but no torque limit; both success rates are reported beside the full one.
+
+``plant_files`` (``--plant``) replaces the nominal plant (an identified one: the model-based
+laws are designed on it), and ``region`` (``--region identification.json``) draws the plants
+from an identification's confidence region instead of +-20 % (core.refine.draw_from_region:
+its estimates, standard deviations and correlation, the friction included).
 """
 
 from dataclasses import replace
@@ -22,6 +27,7 @@ import time
 
 import numpy as np
 
+from ..core import refine
 from ..core.batch import BatchConditions, BatchPlants, draw_plants, simulate_batch
 from ..core.controllers import CONTROLLER_TYPES, load_controller
 from ..core.plant import PlantParams
@@ -59,12 +65,32 @@ def _distribution(values):
     return {'p5': float(p5), 'median': float(p50), 'p95': float(p95)}
 
 
+def region_plants(path, runs, seed, nominal):
+    """Return ``runs`` plants drawn from the confidence region of identification.json."""
+    with open(path, encoding='utf-8') as handle:
+        results = json.load(handle)
+    names = list(refine.PARAMETERS)
+    try:
+        rows = [results['parameters'][name] for name in names]
+        correlation = np.array(results['correlation']['matrix'], dtype=float)
+        stiction = results['fit']['stiction_velocity_radps']
+    except (KeyError, TypeError) as error:
+        raise ValueError(f'{path}: not an identification.json of furuta-ros identify '
+                         f'(no {error})') from None
+    if correlation.shape != (len(names), len(names)):
+        raise ValueError(f'{path}: its correlation is not {len(names)} x {len(names)}')
+    return refine.draw_from_region([r['value'] for r in rows], [r['std'] for r in rows],
+                                   correlation, runs, nominal, stiction, seed)
+
+
 def run_robustness(out_dir, runs=1000, seed=0, duration_s=10.0, controllers=CONTROLLERS,
-                   figures=True, stream=sys.stdout):
+                   figures=True, stream=sys.stdout, plant_files=(), region=None):
     """Run the study; write results.json, report.md (and robustness.png); return the summary."""
     os.makedirs(out_dir, exist_ok=True)
-    nominal = PlantParams.load()
-    plants = BatchPlants.of(draw_plants(nominal, runs, seed))
+    nominal = PlantParams.load(*plant_files)
+    drawn = (region_plants(region, runs, seed, nominal) if region
+             else draw_plants(nominal, runs, seed))
+    plants = BatchPlants.of(drawn)
     conditions = draw_conditions(runs, seed)
     x0 = np.tile([0.0, math.radians(30.0), 0.0, 0.0], (runs, 1))
     steps = int(round(duration_s * 1000))
@@ -99,8 +125,8 @@ def run_robustness(out_dir, runs=1000, seed=0, duration_s=10.0, controllers=CONT
         print(f'robustness, {name:<8}: {np.count_nonzero(success)} of {runs} balanced '
               f'({took:.1f} s)', file=stream, flush=True)
     with open(os.path.join(out_dir, 'results.json'), 'w') as handle:
-        json.dump({'seed': seed, 'duration_s': duration_s, 'controllers': summary}, handle,
-                  indent=2)
+        json.dump({'seed': seed, 'duration_s': duration_s, 'controllers': summary,
+                   'plant_files': list(plant_files), 'region': region}, handle, indent=2)
     with open(os.path.join(out_dir, 'report.md'), 'w') as handle:
         handle.write(report(summary, seed))
     if figures:

@@ -28,8 +28,8 @@ from typing import Sequence
 import numpy as np
 
 from .batch import BatchPlants
-from .identify import BASE_PARAMETERS, IdentificationError, savitzky_golay
-from .plant import FrictionParams, rk4_step
+from .identify import BASE_PARAMETERS, IdentificationError, physical, savitzky_golay
+from .plant import FrictionParams, PlantParams, rk4_step
 
 # What the output error fits: the base parameters and each joint's static (stiction) level,
 # which the linear start cannot see (it leaves out the rows inside the stiction region).
@@ -479,3 +479,40 @@ def choose_start(segments: Sequence[Segment], window_s: float = 0.5,
                                                            'record: the data are not a motion '
                                                            'of eq. (1)')
     return best[1], best[2], best[0]
+
+
+def plant_of(theta: np.ndarray, nominal: PlantParams,
+             stiction_velocity_radps: Sequence[float]) -> PlantParams:
+    """
+    Return the PlantParams of PARAMETERS ``theta``: its physical parameters and friction.
+
+    The arm's mass and g are the nominal plant's (eq. (1) does not determine m0).
+    """
+    theta = np.asarray(theta, dtype=float)
+    base = dict(zip(BASE_PARAMETERS, map(float, theta[:9])))
+    values = physical(base, nominal.gravity_mps2)
+    friction = FrictionParams(
+        (float(theta[5]), float(theta[7])), (float(theta[9]), float(theta[10])),
+        (float(theta[6]), float(theta[8])), tuple(float(v) for v in stiction_velocity_radps))
+    return PlantParams(reading='identified', arm_mass_kg=nominal.arm_mass_kg,
+                       gravity_mps2=nominal.gravity_mps2, friction=friction,
+                       **{k: max(v, 0.0) for k, v in values.items()})
+
+
+def draw_from_region(estimate: np.ndarray, std: np.ndarray, correlation: np.ndarray,
+                     count: int, nominal: PlantParams, stiction_velocity_radps: Sequence[float],
+                     seed: int = 0) -> list:
+    """
+    Return ``count`` plants drawn from an identification's confidence region (seeded).
+
+    Normal with the estimates as mean and covariance ``std std^T * correlation``; each draw is
+    taken to the physical region (the fit's coordinates clipped at 0) before it becomes a
+    plant.
+    """
+    std = np.asarray(std, dtype=float)
+    covariance = np.outer(std, std) * np.asarray(correlation, dtype=float)
+    rng = np.random.default_rng(seed)
+    draws = rng.multivariate_normal(np.asarray(estimate, dtype=float), covariance, count,
+                                    method='eigh')
+    return [plant_of(base_from_coordinates(coordinates_from_base(theta)), nominal,
+                     stiction_velocity_radps) for theta in draws]
