@@ -52,9 +52,9 @@ def identification_json(path, plant, relative_std=0.01):
                               f.coulomb_static_nm[0], f.coulomb_static_nm[1]]
     correlation = np.eye(len(PARAMETERS))
     correlation[1, 4] = correlation[4, 1] = 0.9  # b and e move together
+    rows = {n: {'value': v, 'std': relative_std * v} for n, v in zip(PARAMETERS, values)}
     path.write_text(json.dumps({
-        'parameters': {n: {'value': v, 'std': relative_std * v} for n, v in zip(PARAMETERS,
-                                                                                 values)},
+        'parameters': rows,
         'correlation': {'names': list(PARAMETERS), 'matrix': correlation.tolist()},
         'fit': {'stiction_velocity_radps': list(f.stiction_velocity_radps)}}))
     return str(path)

@@ -38,6 +38,10 @@ from ..core.plant import check_step, DEFAULT_PLANT_FILE, FrictionParams, PlantPa
 # Every HOLDOUT_EVERY-th block of BLOCK_S is held out of the fit, for the replay.
 BLOCK_S = 5.0
 HOLDOUT_EVERY = 4
+# A record is split where its stamps jump by more than GAP_PERIODS median periods; pieces
+# shorter than MIN_PIECE_S are left out.
+GAP_PERIODS = 5
+MIN_PIECE_S = 1.0
 # The shortest record the fit takes: its windows need room, and a few seconds of excitation.
 MIN_SECONDS = 8.0
 # The replay's windows (each from the recorded state at its start).
@@ -47,6 +51,9 @@ MIN_TORQUE_RMS_NM = 1e-6
 # A record whose commanded torque exceeds what was applied in this share of its samples was
 # clipped: the applied torque there is the limit, and the law that asked for more is unseen.
 MAX_CLIPPED_SHARE = 0.2
+# What counts as clipped: the applied torque within 2 % of its largest, the command 10 % above.
+CEILING_FRACTION = 0.98
+CLIP_MARGIN = 1.1
 # Two-sided 95 % interval of a normal estimate.
 Z95 = 1.959964
 
@@ -112,8 +119,12 @@ def _clipped_share(record, run):
     n = min(len(commands), len(applied))
     if n == 0:
         return None
-    wanted = np.abs(commands[:n])
-    return float(np.mean(wanted > applied[:n] + 1e-9 + 1e-6 * wanted))
+    wanted, applied = np.abs(commands[:n]), applied[:n]
+    # Clipped: the applied torque at its ceiling while the command asked for clearly more. A
+    # driver's torque is its motor model's at the measured speed, and a realtime command may
+    # pair with the state before or after: both differ from the command by a few per cent.
+    at_ceiling = applied >= CEILING_FRACTION * np.max(applied)
+    return float(np.mean(at_ceiling & (wanted > CLIP_MARGIN * applied + 1e-9)))
 
 
 def _command_value(payload):
@@ -127,23 +138,31 @@ def segments_of(record: Record):
     """
     Return (fit segments, held-out segments) of a record.
 
-    The record is split at gaps in its stamps (a lost state: the windows need even sampling),
-    then into blocks of about BLOCK_S; every HOLDOUT_EVERY-th block is held out.
+    The record is split at gaps of more than GAP_PERIODS median periods (lost states, a
+    stall: a realtime record's stamps jitter, which the fit follows, but a gap is not
+    simulated), stretches shorter than MIN_PIECE_S are left out, the rest is cut into blocks
+    of about BLOCK_S, and every HOLDOUT_EVERY-th block is held out.
     """
     h = float(np.median(np.diff(record.t_s)))
-    breaks = np.flatnonzero(np.diff(record.t_s) > 1.5 * h) + 1
-    fit, held = [], []
+    breaks = np.flatnonzero(np.diff(record.t_s) > GAP_PERIODS * h) + 1
+    blocks = []
     for piece in np.split(np.arange(len(record.t_s)), breaks):
-        if len(piece) < 2:
+        duration = record.t_s[piece[-1]] - record.t_s[piece[0]]
+        if duration < MIN_PIECE_S:
             continue
-        blocks = max(int(round((record.t_s[piece[-1]] - record.t_s[piece[0]]) / BLOCK_S)),
-                     HOLDOUT_EVERY)
-        for k, block in enumerate(np.array_split(piece, blocks)):
-            segment = refine.Segment(record.t_s[block], record.q[block], record.tau0[block],
-                                     record.tau1[block],
-                                     f'{record.bag} [{record.t_s[block[0]]:.3f}, '
-                                     f'{record.t_s[block[-1]]:.3f}] s')
-            (held if k % HOLDOUT_EVERY == HOLDOUT_EVERY - 1 else fit).append(segment)
+        blocks += np.array_split(piece, max(int(round(duration / BLOCK_S)), 1))
+    if len(blocks) < 2:
+        raise IdentificationError(f'{record.bag}: no two stretches of {MIN_PIECE_S:g} s '
+                                  f'without a gap of {GAP_PERIODS} periods: nothing to fit '
+                                  'and hold out')
+    held_out = {k for k in range(len(blocks)) if k % HOLDOUT_EVERY == HOLDOUT_EVERY - 1}
+    held_out = held_out or {len(blocks) - 1}  # fewer than HOLDOUT_EVERY blocks: the last
+    fit, held = [], []
+    for k, block in enumerate(blocks):
+        segment = refine.Segment(record.t_s[block], record.q[block], record.tau0[block],
+                                 record.tau1[block], f'{record.bag} [{record.t_s[block[0]]:.3f}, '
+                                 f'{record.t_s[block[-1]]:.3f}] s')
+        (held if k in held_out else fit).append(segment)
     return fit, held
 
 
@@ -197,8 +216,8 @@ def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S) -> d
     theta = np.array(list(plant.k) + [f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
                                       f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1],
                                       f.coulomb_static_nm[0], f.coulomb_static_nm[1]])
-    q, dq = refine.simulate_windows(theta, windows.x0, windows.tau0, windows.tau1, windows.h_s,
-                                    f.stiction_velocity_radps, rates=True)
+    q, dq = refine.simulate_windows(theta, windows.x0, windows.tau0, windows.tau1,
+                                    windows.dt_s, f.stiction_velocity_radps, rates=True)
     measured_rate = np.gradient(windows.q, windows.h_s, axis=0)
     with np.errstate(all='ignore'):
         errors = [q[:, 0] - windows.q[:, 0], q[:, 1] - windows.q[:, 1],

@@ -41,6 +41,10 @@ BASE_PARAMETERS = ('a', 'b', 'c', 'd', 'e', 'viscous_arm', 'coulomb_arm', 'visco
                    'coulomb_pendulum')
 
 
+# The largest departure of a sampling interval from the median one, as a fraction of it.
+MAX_JITTER = 0.25
+
+
 class IdentificationError(ValueError):
     """The data do not determine the parameters (too short, no excitation): one line why."""
 
@@ -178,8 +182,11 @@ def _rows(t_s, q, tau0, tau1, window):
         raise IdentificationError(f'{len(t_s)} samples: identification needs at least '
                                   f'{4 * window}')
     h = float(np.median(np.diff(t_s)))
-    if not h > 0.0 or np.max(np.abs(np.diff(t_s) - h)) > 0.01 * h:
-        raise IdentificationError('the samples are not evenly spaced in time')
+    # A realtime record's stamps jitter by a few per cent (the filter takes them as even: a
+    # start, which the output-error fit, stepping by the stamps, refines); more is a gap.
+    if not h > 0.0 or np.max(np.abs(np.diff(t_s) - h)) > MAX_JITTER * h:
+        raise IdentificationError('the samples are not evenly spaced in time (a gap: split '
+                                  'the record there)')
     smooth = savitzky_golay(window, 3, 0, h)
     q = q[:-1]  # the last sample has no period after it
     (_, d0, dd0), (q1, d1, dd1) = (smoothed_derivatives(q[:, j], h, window) for j in (0, 1))

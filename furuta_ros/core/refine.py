@@ -72,12 +72,35 @@ class Segment:
         """Return the time the segment spans."""
         return float(self.t_s[-1] - self.t_s[0])
 
+    def evenly_sampled(self):
+        """
+        Return (t_s, q, tau0, tau1) on an even grid of the median period.
+
+        For the linear start, whose filters need even samples (a driver's stamps jitter):
+        the angles interpolated linearly, each grid sample's torque the one applied over the
+        period it falls in (``effort[k]`` holds over (t[k - 1], t[k]]).
+        """
+        h = self.h_s
+        if np.max(np.abs(np.diff(self.t_s) - h)) <= 1e-6 * h:
+            return self.t_s, self.q, self.tau0, self.tau1
+        t = self.t_s[0] + h * np.arange(int(np.floor(self.duration_s / h)) + 1)
+        period = np.minimum(np.searchsorted(self.t_s, t, side='left'), len(self.t_s) - 1)
+        q = np.column_stack([np.interp(t, self.t_s, self.q[:, j]) for j in (0, 1)])
+        return t, q, self.tau0[period], self.tau1[period]
+
 
 @dataclass
 class Windows:
-    """The windows of some segments, as arrays with the window axis last (a run axis)."""
+    """
+    The windows of some segments, as arrays with the window axis last (a run axis).
+
+    ``dt_s``: each step's period (steps, n), the record's own: a realtime record's stamps
+    jitter about the nominal period ``h_s``, and each step is simulated over the period its
+    torque was applied for.
+    """
 
     h_s: float
+    dt_s: np.ndarray
     x0: np.ndarray  # (4, n) initial states estimated from the record
     tau0: np.ndarray  # (steps, n) the torque of each period
     tau1: np.ndarray
@@ -97,14 +120,15 @@ def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 2
     A window's initial state: its angles and rates at its first sample from a centred
     Savitzky-Golay fit of ``smoothing`` samples (a start for the fit, which refines it).
     """
-    h = segments[0].h_s
+    h = float(np.median(np.concatenate([np.diff(s.t_s) for s in segments])))
     steps = int(round(window_s / h))
     half = smoothing // 2
     taps = [savitzky_golay(smoothing, 2, r, h) for r in (0, 1)]
-    x0, tau0, tau1, q, sources = [], [], [], [], []
+    x0, dt, tau0, tau1, q, sources = [], [], [], [], [], []
     for segment in segments:
-        if abs(segment.h_s - h) > 1e-3 * h:
-            raise IdentificationError('the records are sampled at different rates')
+        if abs(segment.h_s - h) > 0.2 * h:
+            raise IdentificationError(f'the records are sampled at different rates '
+                                      f'({1.0 / segment.h_s:.4g} and {1.0 / h:.4g} Hz)')
         n = len(segment.t_s)
         for start in range(half, n - steps - 1, steps):
             around = segment.q[start - half:start + half + 1]
@@ -114,10 +138,11 @@ def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 2
             tau0.append(segment.tau0[start + 1:start + steps + 1])
             tau1.append(segment.tau1[start + 1:start + steps + 1])
             q.append(segment.q[start:start + steps + 1])
+            dt.append(np.diff(segment.t_s[start:start + steps + 1]))
             sources.append((segment.source, float(segment.t_s[start])))
     if not x0:
         raise IdentificationError(f'no window of {window_s:g} s fits in the records')
-    return Windows(h, np.array(x0).T, np.array(tau0).T, np.array(tau1).T,
+    return Windows(h, np.array(dt).T, np.array(x0).T, np.array(tau0).T, np.array(tau1).T,
                    np.moveaxis(np.array(q), 0, -1), sources)
 
 
@@ -154,11 +179,12 @@ def _map_jacobian(p):
 
 
 def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: np.ndarray,
-                     h_s: float, stiction_velocity_radps: Sequence[float], rates: bool = False):
+                     dt_s, stiction_velocity_radps: Sequence[float], rates: bool = False):
     """
     Return the angles (steps + 1, 2, runs) of windows simulated under their torques.
 
     :param theta: (COUNT, runs) PARAMETERS per run, or (COUNT,) for all; ``x0``: (4, runs).
+    :param dt_s: the period of each step: one for all, or (steps, runs) as Windows.dt_s.
     :param rates: also return the rates, (angles, rates).
     """
     runs = x0.shape[1]
@@ -171,13 +197,14 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
     steps = tau0.shape[0]
     q = np.empty((steps + 1, 2, runs))
     dq = np.empty((steps + 1, 2, runs)) if rates else None
+    dt = np.broadcast_to(np.asarray(dt_s, dtype=float), tau0.shape)
     x = tuple(x0)
     for k in range(steps + 1):
         q[k] = x[0], x[1]
         if rates:
             dq[k] = x[2], x[3]
         if k < steps:
-            x = rk4_step(plants, x, tau0[k], tau1[k], h_s)
+            x = rk4_step(plants, x, tau0[k], tau1[k], dt[k])
     return (q, dq) if rates else q
 
 
@@ -300,7 +327,7 @@ class _Problem:
         theta_runs = np.repeat(theta, n, axis=1)  # variant-major: run = variant * n + window
         q = simulate_windows(theta_runs, states.reshape(4, variants * n),
                              np.tile(self.w.tau0, variants), np.tile(self.w.tau1, variants),
-                             self.w.h_s, self.stiction)[self.rows]
+                             np.tile(self.w.dt_s, variants), self.stiction)[self.rows]
         q = q.reshape(q.shape[0], 2, variants, n)
         base = self._residual(q[:, :, 0])
         jac_p = np.stack([(self._residual(q[:, :, 1 + i]) - base) / steps_p[i]
@@ -385,7 +412,7 @@ def _joint_scales(windows, p, stiction_velocity_radps):
     coarser than its pendulum's), so each is weighted by its own misfit.
     """
     error = simulate_windows(base_from_coordinates(p)[:, None], windows.x0, windows.tau0,
-                             windows.tau1, windows.h_s, stiction_velocity_radps) - windows.q
+                             windows.tau1, windows.dt_s, stiction_velocity_radps) - windows.q
     with np.errstate(all='ignore'):
         scale = np.sqrt(np.mean(error ** 2, axis=(0, 2)))
     if not np.all(np.isfinite(scale)):
@@ -454,7 +481,7 @@ def choose_start(segments: Sequence[Segment], window_s: float = 0.5,
     """
     from .identify import fit_linear_records
     windows = cut_windows(segments, window_s)
-    records = [(s.t_s, s.q, s.tau0, s.tau1) for s in segments]
+    records = [s.evenly_sampled() for s in segments]
     best, errors = None, []
     for smoothing in smoothing_windows:
         try:
@@ -466,7 +493,7 @@ def choose_start(segments: Sequence[Segment], window_s: float = 0.5,
         if theta[1] <= 1e-12 or theta[4] <= 1e-12:
             continue
         q = simulate_windows(theta[:, None], windows.x0, windows.tau0, windows.tau1,
-                             windows.h_s, stiction_velocity_radps)
+                             windows.dt_s, stiction_velocity_radps)
         with np.errstate(all='ignore'):
             error = q - windows.q
             rms = np.sqrt(np.mean(error * error, axis=(0, 2)) / np.mean(
