@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 CASES = {
     'paper_adams': (('plant_pendulum_length.yaml', 'friction_adams.yaml'), 2.0, 1.0, 0.2, 1,
                     None),
-    'armandpl': (('plant_armandpl.yaml',), 0.02, 0.005, 0.0005, 8, 0.06),
+    'armandpl': (('plant_armandpl.yaml',), 0.04, 0.005, 0.0005, 8, 0.06),
 }
 COUNTS = (400, 20480)
 TARGET_S = 30.0

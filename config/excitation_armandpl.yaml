@@ -1,14 +1,15 @@
 # Excitation of the Armandpl/furuta robot for system identification (docs/identification.md):
 # load after config/hardware_driver.yaml (hardware.launch.py params_file:=...), with the
-# pendulum hanging still. The multisine of 0.02 N m swings upstream's pendulum about 1 rad
-# (its arm needs 100 times less torque than the paper's: config/plant_armandpl.yaml).
+# pendulum hanging still. The multisine of 0.04 N m swings upstream's pendulum far enough to
+# show b (0.02 leaves it 11 % off in bench/bench_identify.py; the paper's arm needs 50 times
+# more: config/plant_armandpl.yaml).
 controller:
   ros__parameters:
     mode: excitation
     max_torque_nm: 0.1
     excitation:
       signal: multisine
-      amplitude_nm: 0.02
+      amplitude_nm: 0.04
       f_min_hz: 0.2
       f_max_hz: 5.0
       period_s: 10.0
