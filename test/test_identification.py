@@ -153,6 +153,7 @@ def test_an_excitation_recorded_through_the_graph_identifies_its_plant(tmp_path)
     run = run_scenario('excitation', mode='lockstep', duration_s=20.0, domain_id=next_domain(),
                        record=str(bag), plant_file=plant_file)
     assert run.states == 20001 and set(run.exit_codes.values()) == {0}, run.exit_codes
+    assert run.controller_mode == 'excitation'  # reported as excited, not judged as a balance
     results = identify([str(bag)], str(tmp_path / 'out'), bootstrap=50, figures=False)
     estimate = np.array([results['parameters'][n]['value'] for n in list(results['parameters'])
                          [:9]])

@@ -45,6 +45,7 @@ class RunOutcome:
     exit_codes: dict
     plant_summary: Optional[dict] = None
     graph: object = None
+    controller_mode: str = 'balance'  # the controller node's mode (excitation: no balance)
 
     def row(self):
         """Return a JSON-ready dict (no arrays)."""
@@ -153,7 +154,10 @@ def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=No
                       domain_id=domain_id)
     rate = plant.get('rate_hz', 1000.0)
     expected = int(round(duration * rate)) + 1 if duration else None
-    return outcome(graph, scenario, controller, mode, reading, expected)
+    result = outcome(graph, scenario, controller, mode, reading, expected)
+    controller_node = next(spec for spec in nodes if spec.name == 'controller')
+    result.controller_mode = controller_node.parameters().get('mode', 'balance')
+    return result
 
 
 def main(args):
@@ -172,6 +176,8 @@ def main(args):
     failed = failures(result)
     if failed:
         status = 'FAILED (' + '; '.join(failed) + ')'
+    elif result.controller_mode == 'excitation':
+        status = 'excited (an identification run: furuta-ros identify takes its bag)'
     elif 'time_to_upright_s' in row:
         upright = row['time_to_upright_s']
         status = 'not upright' if result.fell else f'upright at {upright:.3f} s'
