@@ -135,3 +135,38 @@ def test_output_error_recovers_the_plant_through_the_robots_encoders():
         assert fit.estimate[i] == pytest.approx(expected[i], rel=0.1), i  # measured: 5.6 %
     assert np.all(fit.std > 0.0) and np.all(np.isfinite(fit.correlation))
     assert fit.rms_rad[0] < 2.0 * math.pi / 400  # within a count of the arm's encoder
+
+
+@pytest.mark.simulation
+def test_the_intervals_cover_the_truth_at_their_level_under_sensor_noise():
+    """
+    Over repeated draws (plant, friction, phases, noise), the 95 % intervals cover the truth.
+
+    Gaussian noise of 1 mrad (arm) and 0.1 mrad (pendulum) on the angles. Measured: 93 % of 72
+    intervals over 8 draws of 20 s; 6 draws of 15 s here, at least 80 % of 54 (the expected
+    51 is 1.6 intervals from its binomial mean; 43 would be 5 below). Under the encoders'
+    quantisation instead, whose error follows the motion, 71 % (docs/identification.md).
+    """
+    from dataclasses import replace
+    from furuta_ros.core import refine
+    from furuta_ros.core.batch import draw_plants
+    from furuta_ros.core.excitation import ExcitationLaw, Signal
+    from furuta_ros.core.plant import FrictionParams
+    from furuta_ros.core.simulate import Scenario, simulate
+    covered = []
+    for seed in range(6):
+        rng = np.random.default_rng(100 + seed)
+        viscous, coulomb = tuple(rng.uniform(0.002, 0.02, 2)), tuple(rng.uniform(0.001, 0.01, 2))
+        plant = replace(draw_plants(PlantParams.load(), 1, 100 + seed)[0], friction=FrictionParams(
+            viscous, coulomb, coulomb, (0.05, 0.05)))
+        law = ExcitationLaw(1e-3, Signal('multisine', 0.2, 5.0, 10.0, 12, seed), 2.0,
+                            2.0 * math.pi, 2.5, 1.0, 0.2)
+        result = simulate(plant, law, Scenario(duration_s=15.0, initial_state=(0.0, math.pi, 0, 0),
+                                               fall_limit_rad=math.inf))
+        q = result.state[:, :2] + rng.normal(0.0, (1e-3, 1e-4), (len(result.t), 2))
+        effort = np.r_[0.0, result.u[:-1]]
+        segment = refine.Segment(result.t, q, effort, np.zeros_like(effort))
+        start, _, _ = refine.choose_start([segment], stiction_velocity_radps=(0.05, 0.05))
+        fit = refine.refine([segment], start.estimate, stiction_velocity_radps=(0.05, 0.05))
+        covered.append(np.abs(fit.estimate[:9] - truth(plant)) < 1.959964 * fit.std[:9])
+    assert np.mean(covered) >= 0.8, np.mean(covered, axis=0)
