@@ -170,3 +170,36 @@ def test_the_intervals_cover_the_truth_at_their_level_under_sensor_noise():
         fit = refine.refine([segment], start.estimate, stiction_velocity_radps=(0.05, 0.05))
         covered.append(np.abs(fit.estimate[:9] - truth(plant)) < 1.959964 * fit.std[:9])
     assert np.mean(covered) >= 0.8, np.mean(covered, axis=0)
+
+
+@pytest.mark.simulation
+@pytest.mark.parametrize('files', [('plant_point_mass.yaml',),
+                                   ('plant_uniform_rods.yaml', 'friction_adams.yaml'),
+                                   ('plant_qube_servo2.yaml',)])
+def test_every_plant_of_config_comes_back_through_the_robots_encoders(files):
+    """
+    The other readings and the QUBE-Servo 2, excited in proportion to their gravity torque.
+
+    Measured: base parameters within 0.1 %, friction within 7.6 % (uniform rods with ADAMS
+    friction); a frictionless plant's friction comes back below 1e-4 N m (s/rad).
+    """
+    from furuta_ros.core import refine
+    from furuta_ros.core.excitation import ExcitationLaw, Signal
+    from furuta_ros.core.simulate import Scenario, simulate
+    plant, paper = PlantParams.load(*files), PlantParams.load()
+    scale_e, scale_a = plant.k[4] / paper.k[4], plant.k[0] / paper.k[0]
+    law = ExcitationLaw(1e-3, Signal('multisine', 0.2, 5.0, 10.0), 2.0 * scale_e, 2.0 * math.pi,
+                        2.5, 1.0 * scale_e, 0.2 * scale_a)
+    result = simulate(plant, law, Scenario(duration_s=30.0, initial_state=(0.0, math.pi, 0, 0),
+                                           fall_limit_rad=math.inf, plant_files=files))
+    effort = np.r_[0.0, result.u[:-1]]
+    segment = refine.Segment(result.t, quantise(result.state[:, :2]), effort,
+                             np.zeros_like(effort))
+    stiction = plant.friction.stiction_velocity_radps if plant.friction else (0.05, 0.05)
+    start, _, _ = refine.choose_start([segment], stiction_velocity_radps=stiction)
+    fit = refine.refine([segment], start.estimate, stiction_velocity_radps=stiction)
+    assert fit.estimate[:5] == pytest.approx(plant.k, rel=0.02)
+    if plant.friction is None:
+        assert np.all(fit.estimate[5:9] < 1e-4)
+    else:  # a level the plant does not have (the QUBE's pendulum Coulomb) within 1e-5
+        assert fit.estimate[5:9] == pytest.approx(truth(plant)[5:], rel=0.1, abs=1e-5)
