@@ -176,15 +176,13 @@ def _absurd(parameter):
     return None
 
 
-@pytest.mark.graph
-@pytest.mark.parametrize('name', sorted(NODE_CLASSES))
-def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path, domain):
-    """1e300 (2**62 for an integer) in any one numeric parameter: refused at start-up."""
+def absurd_values_accepted(name, tmp_path, domain_id):
+    """Return the numeric parameters of node ``name`` that take 1e300 (2**62) at start-up."""
     module_name, class_name, params = NODE_CLASSES[name]
     node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
     base = [p.format(tmp=tmp_path) for p in params]
     _prepare(name, tmp_path)
-    declared = _build(node_class, base, domain)
+    declared = _build(node_class, base, domain_id)
     assert isinstance(declared, dict), declared
     accepted = []
     for index, (parameter_name, parameter) in enumerate(sorted(declared.items())):
@@ -192,7 +190,44 @@ def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path
         if value is None or parameter_name == 'use_sim_time':
             continue
         own = [p.replace('/bag', f'/bag{index}') for p in base]  # a new recorder output
-        built = _build(node_class, own + [f'{parameter_name}:={value}'], domain)
+        built = _build(node_class, own + [f'{parameter_name}:={value}'], domain_id)
         if not isinstance(built, Exception):
             accepted.append(parameter_name)
-    assert accepted == [], f'{name} accepted absurd values of {accepted}'
+    return accepted
+
+
+# The builds of one node, each an rclpy init and shutdown, run in a child process of their own:
+# after some hundred cycles in one process Fast DDS has hung in a shutdown (its async thread
+# and the main thread each at 100 % of a core, for 30 minutes and more). A child that takes
+# longer than BUILDS_TIMEOUT_S is killed and run once more; the hang is Fast DDS's, not the
+# node's, and a second hang fails the test.
+BUILDS_TIMEOUT_S = 240.0
+_CHILD = """
+import json, pathlib, sys
+from test.test_compose import absurd_values_accepted
+print(json.dumps(absurd_values_accepted(sys.argv[1], pathlib.Path(sys.argv[2]), int(sys.argv[3]))))
+"""
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('name', sorted(NODE_CLASSES))
+def test_every_numeric_parameter_of_every_node_has_a_finite_range(name, tmp_path, domain):
+    """1e300 (2**62 for an integer) in any one numeric parameter: refused at start-up."""
+    import json
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for attempt in range(2):
+        (tmp_path / f'try{attempt}').mkdir()
+        try:
+            child = subprocess.run(
+                [sys.executable, '-c', _CHILD, name, str(tmp_path / f'try{attempt}'),
+                 str(domain)], cwd=root, capture_output=True, text=True,
+                timeout=BUILDS_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            continue
+        assert child.returncode == 0, child.stderr[-3000:]
+        accepted = json.loads(child.stdout.strip().splitlines()[-1])
+        assert accepted == [], f'{name} accepted absurd values of {accepted}'
+        return
+    pytest.fail(f'building {name} hung twice for {BUILDS_TIMEOUT_S:g} s (Fast DDS shutdown)')
