@@ -121,12 +121,18 @@ class LinearFit:
     @property
     def correlation(self) -> np.ndarray:
         """Return the estimates' correlation matrix."""
-        std = self.std
-        return self.covariance / np.outer(std, std)
+        return correlation_of(self.covariance)
 
     def as_dict(self) -> dict:
         """Return {name: value} in BASE_PARAMETERS order."""
         return dict(zip(BASE_PARAMETERS, map(float, self.estimate)))
+
+
+def correlation_of(covariance: np.ndarray) -> np.ndarray:
+    """Return the correlation matrix of a covariance (a parameter of zero variance: 0s)."""
+    std = np.sqrt(np.diag(covariance))
+    std = np.where(std > 0.0, std, 1.0)
+    return covariance / np.outer(std, std)
 
 
 def fit_linear(t_s: np.ndarray, q: np.ndarray, tau0: np.ndarray,

@@ -28,15 +28,14 @@ from typing import Sequence
 import numpy as np
 
 from .batch import BatchPlants
-from .identify import BASE_PARAMETERS, IdentificationError, physical, savitzky_golay
+from .identify import BASE_PARAMETERS, correlation_of, IdentificationError, physical
+from .identify import savitzky_golay
 from .plant import FrictionParams, PlantParams, rk4_step
 
 # What the output error fits: the base parameters and each joint's static (stiction) level,
 # which the linear start cannot see (it leaves out the rows inside the stiction region).
 PARAMETERS = BASE_PARAMETERS + ('static_arm', 'static_pendulum')
 COUNT = len(PARAMETERS)
-# The fitted coordinates: physical inertias instead of a and d (each bounded below by 0).
-FIT_COORDINATES = ('arm_inertia', 'b', 'c', 'pendulum_inertia', 'e') + PARAMETERS[5:]
 # Samples of each window compared with the record: every RESIDUAL_STRIDE-th (neighbours at
 # 1 kHz carry nearly the same information, and the Jacobian stays small).
 RESIDUAL_STRIDE = 5
@@ -105,7 +104,6 @@ class Windows:
     tau0: np.ndarray  # (steps, n) the torque of each period
     tau1: np.ndarray
     q: np.ndarray  # (steps + 1, 2, n) the measured angles
-    sources: list
 
     @property
     def count(self) -> int:
@@ -124,7 +122,7 @@ def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 2
     steps = int(round(window_s / h))
     half = smoothing // 2
     taps = [savitzky_golay(smoothing, 2, r, h) for r in (0, 1)]
-    x0, dt, tau0, tau1, q, sources = [], [], [], [], [], []
+    x0, dt, tau0, tau1, q = [], [], [], [], []
     for segment in segments:
         if abs(segment.h_s - h) > 0.2 * h:
             raise IdentificationError(f'the records are sampled at different rates '
@@ -139,11 +137,10 @@ def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 2
             tau1.append(segment.tau1[start + 1:start + steps + 1])
             q.append(segment.q[start:start + steps + 1])
             dt.append(np.diff(segment.t_s[start:start + steps + 1]))
-            sources.append((segment.source, float(segment.t_s[start])))
     if not x0:
         raise IdentificationError(f'no window of {window_s:g} s fits in the records')
     return Windows(h, np.array(dt).T, np.array(x0).T, np.array(tau0).T, np.array(tau1).T,
-                   np.moveaxis(np.array(q), 0, -1), sources)
+                   np.moveaxis(np.array(q), 0, -1))
 
 
 def base_from_coordinates(p: np.ndarray) -> np.ndarray:
@@ -240,8 +237,7 @@ class OutputErrorFit:
     @property
     def correlation(self) -> np.ndarray:
         """Return the estimates' correlation matrix (from the Jacobian)."""
-        std = np.where(self.jacobian_std > 0.0, self.jacobian_std, 1.0)
-        return self.covariance / np.outer(std, std)
+        return correlation_of(self.covariance)
 
     def as_dict(self) -> dict:
         """Return {name: value} in PARAMETERS order."""
