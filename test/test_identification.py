@@ -167,3 +167,16 @@ def test_an_excitation_recorded_through_the_graph_identifies_its_plant(tmp_path)
     again = run_scenario('nominal', mode='lockstep', duration_s=2.0, domain_id=next_domain(),
                          plant_file=str(tmp_path / 'out' / 'plant_identified.yaml'))
     assert not again.fell and set(again.exit_codes.values()) == {0}
+
+
+def test_the_replay_verdict_calls_a_tie_a_tie():
+    from furuta_ros.analysis.identification import _verdict
+    row = (lambda q0, q1: {'q0_rad': q0, 'q1_rad': q1})
+    assert _verdict({'identified': row(1.0, 1.0), 'nominal': row(2.0, 2.0)}) == (
+        'better than nominal')
+    assert _verdict({'identified': row(1.0000001, 1.0), 'nominal': row(1.0, 1.0)}).startswith(
+        'as good as nominal')
+    assert _verdict({'identified': row(2.0, 2.0), 'nominal': row(1.0, 1.0)}) == (
+        'WORSE than nominal')
+    assert _verdict({'identified': row(None, 1.0), 'nominal': row(1.0, 1.0)}) == (
+        'WORSE than nominal')  # a replay that diverged

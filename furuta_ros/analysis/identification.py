@@ -54,6 +54,9 @@ MAX_CLIPPED_SHARE = 0.2
 # What counts as clipped: the applied torque within 2 % of its largest, the command 10 % above.
 CEILING_FRACTION = 0.98
 CLIP_MARGIN = 1.1
+# Replay errors within this fraction of each other are a tie: a plant identified as the
+# nominal one replays it to the 7th digit, not better.
+TIE = 0.01
 # Two-sided 95 % interval of a normal estimate.
 Z95 = 1.959964
 
@@ -266,8 +269,12 @@ def _verdict(validation):
     def score(row):
         values = [row[k] for k in ('q0_rad', 'q1_rad')]
         return math.inf if None in values else sum(values)
-    better = score(validation['identified']) <= score(validation['nominal'])
-    return 'better than nominal' if better else 'WORSE than nominal'
+    identified, nominal = score(validation['identified']), score(validation['nominal'])
+    if identified < (1.0 - TIE) * nominal:
+        return 'better than nominal'
+    if identified <= (1.0 + TIE) * nominal:
+        return f'as good as nominal (within {100 * TIE:g} %)'
+    return 'WORSE than nominal'
 
 
 def _results(paths, records, fit_segments, held_segments, files, nominal, start, smoothing,
