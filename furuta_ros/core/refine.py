@@ -22,20 +22,23 @@ step at the optimum for each resample of the windows) measures the scatter with 
 correlation; the reported standard deviation is the larger of the two.
 """
 
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
 
 import numpy as np
 
 from .batch import BatchPlants
 from .identify import BASE_PARAMETERS, correlation_of, IdentificationError, physical
 from .identify import savitzky_golay
-from .plant import FrictionParams, PlantParams, rk4_step
+from .plant import accelerations_sc, friction_torques, FrictionParams, PlantParams, rk4_step
 
 # What the output error fits: the base parameters and each joint's static (stiction) level,
 # which the linear start cannot see (it leaves out the rows inside the stiction region).
 PARAMETERS = BASE_PARAMETERS + ('static_arm', 'static_pendulum')
 COUNT = len(PARAMETERS)
+# With the arm driven through its motor by volts (a driver's record), also the motor's gain
+# g = r Kt / R (N m per volt) and its back-EMF damping beta = r^2 Kt Ke / R (N m s/rad).
+MOTOR_PARAMETERS = PARAMETERS + ('motor_gain', 'back_emf_damping')
 # Samples of each window compared with the record: every RESIDUAL_STRIDE-th (neighbours at
 # 1 kHz carry nearly the same information, and the Jacobian stays small).
 RESIDUAL_STRIDE = 5
@@ -53,6 +56,8 @@ class Segment:
     :param t_s: (N,) sample times; ``q``: (N, 2) angles; ``tau0``, ``tau1``: (N,) the torques
         applied over the period that ended at each sample (/joint_states' effort).
     :param source: where it came from (a bag and its time range), for the report.
+    :param volts: (N,) the motor's volts over the same periods, if the record holds them (a
+        driver's): then the arm's torque is the motor model's of them (:class:`MotorModel`).
     """
 
     t_s: np.ndarray
@@ -60,6 +65,7 @@ class Segment:
     tau0: np.ndarray
     tau1: np.ndarray
     source: str = ''
+    volts: Optional[np.ndarray] = None
 
     @property
     def h_s(self) -> float:
@@ -88,6 +94,29 @@ class Segment:
         return t, q, self.tau0[period], self.tau1[period]
 
 
+@dataclass(frozen=True)
+class MotorModel:
+    """
+    The arm driven through a DC motor by volts: the torque it gets, for a driver's record.
+
+    The winding's torque ``m = r Kt i`` follows ``tau_e dm/dt = g V - beta w - m`` with
+    ``g = r Kt / R``, ``beta = r^2 Kt Ke / R``, w the arm's speed and ``tau_e = L / R``; with
+    ``tau_e = 0`` it is the steady state ``g V - beta w`` (core.motor.MotorParams.torque_at).
+    Zero volts coast: the robot's bridge leaves the motor open, no current and no back-EMF
+    (core.motor.Winding). The back-EMF is the one of the simulated speed: a driver adds it at
+    its own estimate of the speed, and with beta hundreds of times the arm's friction a lag
+    of that estimate would pass for inertia. ``tau_e`` is given (the motor file's L / R); g
+    and beta are fitted (MOTOR_PARAMETERS).
+    """
+
+    time_constant_s: float = 0.0
+
+    @property
+    def states(self) -> int:
+        """Return the window's state count: 4, and the winding's torque if it has one."""
+        return 5 if self.time_constant_s > 0.0 else 4
+
+
 @dataclass
 class Windows:
     """
@@ -95,52 +124,89 @@ class Windows:
 
     ``dt_s``: each step's period (steps, n), the record's own: a realtime record's stamps
     jitter about the nominal period ``h_s``, and each step is simulated over the period its
-    torque was applied for.
+    torque was applied for. ``volts`` and ``motor``: the motor's input and model, for a
+    record that holds volts (None otherwise); then ``x0`` has the winding's torque as a 5th
+    row when the model has a winding.
     """
 
     h_s: float
     dt_s: np.ndarray
-    x0: np.ndarray  # (4, n) initial states estimated from the record
+    x0: np.ndarray  # (4 or 5, n) initial states estimated from the record
     tau0: np.ndarray  # (steps, n) the torque of each period
     tau1: np.ndarray
     q: np.ndarray  # (steps + 1, 2, n) the measured angles
+    volts: Optional[np.ndarray] = None
+    motor: Optional[MotorModel] = field(default=None)
 
     @property
     def count(self) -> int:
         """Return the number of windows."""
         return self.x0.shape[1]
 
+    def simulate(self, theta: np.ndarray, stiction_velocity_radps: Sequence[float],
+                 x0: Optional[np.ndarray] = None, rates: bool = False):
+        """Return :func:`simulate_windows` of these windows' inputs (from ``x0`` if given)."""
+        return simulate_windows(theta, self.x0 if x0 is None else x0, self.tau0, self.tau1,
+                                self.dt_s, stiction_velocity_radps, rates=rates,
+                                volts=self.volts, motor=self.motor)
 
-def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 21) -> Windows:
+    def tiled(self, variants: int, x0: np.ndarray) -> 'Windows':
+        """Return these windows ``variants`` times over (variant-major), from states ``x0``."""
+        def tile(values):
+            return None if values is None else np.tile(values, variants)
+        return Windows(self.h_s, tile(self.dt_s), x0, tile(self.tau0), tile(self.tau1),
+                       self.q, tile(self.volts), self.motor)
+
+    def with_motor_start(self, gain: float, damping: float) -> 'Windows':
+        """Return the windows with each winding's torque started at its steady state."""
+        if self.motor is None or self.motor.states == 4:
+            return self
+        volts = self.volts[0]
+        steady = np.where(volts != 0.0, gain * volts - damping * self.x0[2], 0.0)
+        return Windows(self.h_s, self.dt_s, np.vstack([self.x0[:4], steady]), self.tau0,
+                       self.tau1, self.q, self.volts, self.motor)
+
+
+def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 21,
+                motor: Optional[MotorModel] = None) -> Windows:
     """
     Cut the segments into windows of ``window_s`` (the remainder of each is left out).
 
     A window's initial state: its angles and rates at its first sample from a centred
-    Savitzky-Golay fit of ``smoothing`` samples (a start for the fit, which refines it).
+    Savitzky-Golay fit of ``smoothing`` samples (a start for the fit, which refines it); a
+    winding's torque starts at 0 (Windows.with_motor_start sets it). ``motor``: simulate the
+    segments' volts through it (each segment must hold volts).
     """
     h = float(np.median(np.concatenate([np.diff(s.t_s) for s in segments])))
     steps = int(round(window_s / h))
     half = smoothing // 2
     taps = [savitzky_golay(smoothing, 2, r, h) for r in (0, 1)]
-    x0, dt, tau0, tau1, q = [], [], [], [], []
+    x0, dt, tau0, tau1, q, volts = [], [], [], [], [], []
     for segment in segments:
         if abs(segment.h_s - h) > 0.2 * h:
             raise IdentificationError(f'the records are sampled at different rates '
                                       f'({1.0 / segment.h_s:.4g} and {1.0 / h:.4g} Hz)')
+        if motor is not None and segment.volts is None:
+            raise IdentificationError(f'{segment.source}: no motor volts recorded; the motor '
+                                      'model needs them in every record')
         n = len(segment.t_s)
         for start in range(half, n - steps - 1, steps):
             around = segment.q[start - half:start + half + 1]
             position, rate = (taps[r] @ around for r in (0, 1))
-            x0.append(np.r_[position, rate])
+            x0.append(np.r_[position, rate, [0.0] * (motor.states - 4 if motor else 0)])
             # The period from sample k to k + 1 applied the effort recorded at k + 1.
-            tau0.append(segment.tau0[start + 1:start + steps + 1])
-            tau1.append(segment.tau1[start + 1:start + steps + 1])
+            period = slice(start + 1, start + steps + 1)
+            tau0.append(segment.tau0[period])
+            tau1.append(segment.tau1[period])
+            if motor is not None:
+                volts.append(segment.volts[period])
             q.append(segment.q[start:start + steps + 1])
             dt.append(np.diff(segment.t_s[start:start + steps + 1]))
     if not x0:
         raise IdentificationError(f'no window of {window_s:g} s fits in the records')
     return Windows(h, np.array(dt).T, np.array(x0).T, np.array(tau0).T, np.array(tau1).T,
-                   np.moveaxis(np.array(q), 0, -1))
+                   np.moveaxis(np.array(q), 0, -1), np.array(volts).T if motor else None,
+                   motor)
 
 
 def base_from_coordinates(p: np.ndarray) -> np.ndarray:
@@ -149,14 +215,17 @@ def base_from_coordinates(p: np.ndarray) -> np.ndarray:
     return np.concatenate(([inertia0 + c * c / b, b, c, inertia1 + b, e], p[5:]))
 
 
-def coordinates_from_base(theta: np.ndarray) -> np.ndarray:
+def coordinates_from_base(theta: np.ndarray, count: int = COUNT) -> np.ndarray:
     """
     Return the fit coordinates of PARAMETERS (clipped to the physical region).
 
     Nine values (the base parameters, as the linear start gives them) take each static level
-    equal to the dynamic one.
+    equal to the dynamic one; for MOTOR_PARAMETERS (``count``) nine or eleven are followed by
+    the motor's two.
     """
     theta = np.asarray(theta, dtype=float)
+    if count > COUNT:  # the motor's two come last
+        return np.concatenate((coordinates_from_base(theta[:-2]), np.maximum(theta[-2:], 0.0)))
     if len(theta) == len(BASE_PARAMETERS):
         theta = np.concatenate((theta, theta[[6, 8]]))
     a, b, c, d, e = theta[:5]
@@ -176,16 +245,21 @@ def _map_jacobian(p):
 
 
 def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: np.ndarray,
-                     dt_s, stiction_velocity_radps: Sequence[float], rates: bool = False):
+                     dt_s, stiction_velocity_radps: Sequence[float], rates: bool = False,
+                     volts: Optional[np.ndarray] = None, motor: Optional[MotorModel] = None):
     """
     Return the angles (steps + 1, 2, runs) of windows simulated under their torques.
 
-    :param theta: (COUNT, runs) PARAMETERS per run, or (COUNT,) for all; ``x0``: (4, runs).
+    :param theta: (count, runs) PARAMETERS (MOTOR_PARAMETERS with a motor) per run, or
+        (count,) for all; ``x0``: (4, runs), or (5, runs) for a motor with a winding.
     :param dt_s: the period of each step: one for all, or (steps, runs) as Windows.dt_s.
     :param rates: also return the rates, (angles, rates).
+    :param volts, motor: drive the arm by ``volts`` (steps, runs) through ``motor`` instead
+        of by ``tau0``.
     """
     runs = x0.shape[1]
-    theta = np.broadcast_to(np.asarray(theta, dtype=float).reshape(COUNT, -1), (COUNT, runs))
+    theta = np.asarray(theta, dtype=float)
+    theta = np.broadcast_to(theta.reshape(theta.shape[0], -1), (theta.shape[0], runs))
     ones = np.ones(runs)
     plants = BatchPlants(tuple(theta[:5]), FrictionParams(
         viscous_nms_per_rad=(theta[5], theta[7]), coulomb_static_nm=(theta[9], theta[10]),
@@ -195,14 +269,79 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
     q = np.empty((steps + 1, 2, runs))
     dq = np.empty((steps + 1, 2, runs)) if rates else None
     dt = np.broadcast_to(np.asarray(dt_s, dtype=float), tau0.shape)
+    substeps = motor_substeps(theta, float(np.max(dt)), motor) if motor is not None else 1
     x = tuple(x0)
     for k in range(steps + 1):
         q[k] = x[0], x[1]
         if rates:
             dq[k] = x[2], x[3]
-        if k < steps:
+        if k == steps:
+            break
+        if motor is None:
             x = rk4_step(plants, x, tau0[k], tau1[k], dt[k])
+            continue
+        for _ in range(substeps):
+            x = motor_step(plants, x, volts[k], tau1[k], dt[k] / substeps, theta[11],
+                           theta[12], motor.time_constant_s)
     return (q, dq) if rates else q
+
+
+def motor_substeps(theta: np.ndarray, h_s: float, motor: MotorModel) -> int:
+    """
+    Return the RK4 substeps a motor's steady-state back-EMF needs at step ``h_s``.
+
+    Without a winding the back-EMF damps the arm at beta / inertia, and the arm's inertia
+    with the pendulum reacting is as low as a - c^2 / d: on the robot that rate is about
+    1400 to 2700 per s, at RK4's bound (2.78) at 1 ms. Each substep keeps h rate <= 1.
+    """
+    if motor.time_constant_s > 0.0:
+        return 1
+    a, c, d, beta = theta[0], theta[2], theta[3], theta[12]
+    with np.errstate(all='ignore'):
+        rate = np.max(beta / np.maximum(a - c * c / d, 1e-12 * a))
+    return int(min(max(np.ceil(h_s * rate), 1), 64)) if np.isfinite(rate) else 64
+
+
+def motor_step(plants, x: tuple, volts, tau1, h_s, gain, damping, time_constant_s: float):
+    """
+    Advance ``x`` by ``h_s`` under held volts through the motor (MotorModel), one RK4 step.
+
+    ``x``: (q0, q1, dq0, dq1), and the winding's torque when ``time_constant_s`` > 0; arrays
+    over runs. Returns the new state in the same form.
+    """
+    driven = volts != 0.0
+    drive = np.where(driven, gain * volts, 0.0)
+    damping = np.where(driven, damping, 0.0)
+    winding = time_constant_s > 0.0
+    k, friction = plants.k, plants.friction
+
+    def slope(q1, v0, v1, m):
+        if winding:
+            torque, dm = m, (drive - damping * v0 - m) / time_constant_s
+        else:
+            torque, dm = drive - damping * v0, 0.0
+        f0, f1 = friction_torques(friction, v0, v1)
+        a0, a1 = accelerations_sc(k, np.sin(q1), np.cos(q1), v0, v1, torque + f0, tau1 + f1)
+        return a0, a1, dm
+
+    q0, q1, v0, v1 = x[:4]
+    m = np.where(driven, x[4], 0.0) if winding else 0.0
+    half = 0.5 * h_s
+    a0, a1, am = slope(q1, v0, v1, m)
+    v0b, v1b, mb = v0 + half * a0, v1 + half * a1, m + half * am
+    b0, b1, bm = slope(q1 + half * v1, v0b, v1b, mb)
+    v0c, v1c, mc = v0 + half * b0, v1 + half * b1, m + half * bm
+    c0, c1, cm = slope(q1 + half * v1b, v0c, v1c, mc)
+    v0d, v1d, md = v0 + h_s * c0, v1 + h_s * c1, m + h_s * cm
+    d0, d1, dm = slope(q1 + h_s * v1c, v0d, v1d, md)
+    sixth = h_s / 6.0
+    new = (q0 + sixth * (v0 + 2.0 * (v0b + v0c) + v0d),
+           q1 + sixth * (v1 + 2.0 * (v1b + v1c) + v1d),
+           v0 + sixth * (a0 + 2.0 * (b0 + c0) + d0),
+           v1 + sixth * (a1 + 2.0 * (b1 + c1) + d1))
+    if winding:
+        new = new + (m + sixth * (am + 2.0 * (bm + cm) + dm),)
+    return new
 
 
 @dataclass(frozen=True)
@@ -210,7 +349,8 @@ class OutputErrorFit:
     """
     The refined base parameters and their statistics.
 
-    :param estimate: (COUNT,) in PARAMETERS order; ``covariance`` from the Jacobian;
+    :param estimate: in ``names`` order (PARAMETERS, or MOTOR_PARAMETERS for a fit through
+        the motor); ``covariance`` from the Jacobian;
         ``bootstrap_std`` from the block bootstrap; ``std`` the larger of the two.
     :param rms_rad: per joint, the RMS of the angle residual; ``windows``, ``window_s``.
     """
@@ -223,6 +363,8 @@ class OutputErrorFit:
     window_s: float
     iterations: int
     stiction_velocity_radps: tuple
+    names: tuple = PARAMETERS
+    fixed: tuple = ()  # the names held at their start (std 0)
 
     @property
     def jacobian_std(self) -> np.ndarray:
@@ -240,48 +382,65 @@ class OutputErrorFit:
         return correlation_of(self.covariance)
 
     def as_dict(self) -> dict:
-        """Return {name: value} in PARAMETERS order."""
-        return dict(zip(PARAMETERS, map(float, self.estimate)))
+        """Return {name: value} in ``names`` order."""
+        return dict(zip(self.names, map(float, self.estimate)))
 
 
 class _Problem:
     """
-    The residual over the parameters alone, the windows' initial states projected out.
+    The residual over the free parameters alone, the windows' initial states projected out.
 
     Variable projection (Golub and Pereyra; Kaufman's Jacobian): each window's initial state
-    is a nuisance, 4 values that only that window's rows see. For parameters ``p`` the
-    residual is the one left after the best initial states, to first order: from a batch
-    simulated at the current initial states with the Jacobian's variants, each window's
-    Gauss-Newton step in its state (a 4 x 4 solve) is taken, and the residual and the
-    parameters' Jacobian are projected onto the complement of the states' columns. The
-    states move by that step for the next call, so that at convergence the projection is
-    exact. least_squares then fits COUNT parameters, not COUNT + 4 per window.
+    is a nuisance, 4 values (5 with a motor's winding) that only that window's rows see. For
+    parameters ``p`` the residual is the one left after the best initial states, to first
+    order: from a batch simulated at the current initial states with the Jacobian's variants,
+    each window's Gauss-Newton step in its state (a small solve) is taken, and the residual
+    and the parameters' Jacobian are projected onto the complement of the states' columns.
+    The states move by that step for the next call, so that at convergence the projection is
+    exact. least_squares then fits the free parameters, not 4 or 5 more per window.
+
+    ``template``: all fit coordinates; ``free``: the indices fitted, the rest stay.
     """
 
-    def __init__(self, windows, scale_rad, stiction):
+    def __init__(self, windows, scale_rad, stiction, template, free):
         self.w = windows
         self.x0 = windows.x0.copy()
         self.stiction = tuple(stiction)
         self.scale = np.asarray(scale_rad, dtype=float)
+        self.template = np.asarray(template, dtype=float)
+        self.free = np.asarray(free, dtype=int)
         self.rows = slice(RESIDUAL_STRIDE, None, RESIDUAL_STRIDE)
         self.measured = windows.q[self.rows]
+        # Through a motor, a step in the parameters moves the windows' states far (the
+        # back-EMF ties the arm's speed to the volts): one Gauss-Newton pass in the states
+        # mispredicts the residual, and the fit stalls; two follow it.
+        self.passes = 1 if windows.motor is None else 2
         self._cached = None
         self.best_cost = np.inf
 
+    def full(self, p_free):
+        """Return all coordinates with the free ones ``p_free``."""
+        p = self.template.copy()
+        p[self.free] = p_free
+        return p
+
     def residual(self, p):
         """Return the projected residual at ``p``; its Jacobian is computed on the way."""
-        jac_p, jac_x, r = self.jacobian(p, self.x0)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(jac_p))
-                and np.all(np.isfinite(jac_x))):
-            # A simulation that diverged: a residual larger than any, so that the step is
-            # refused, and the initial states stay.
-            self._cached = (p.copy(), np.zeros((r.size, COUNT)))
-            return np.full(r.size, DIVERGED)
-        projected_r, projected_jac, step = _project(jac_p, jac_x, r, self.w.count)
+        x0 = self.x0
+        for _ in range(self.passes):
+            jac_p, jac_x, r = self.jacobian(p, x0)
+            if not (np.all(np.isfinite(r)) and np.all(np.isfinite(jac_p))
+                    and np.all(np.isfinite(jac_x))):
+                # A simulation that diverged: a residual larger than any, so that the step
+                # is refused, and the initial states stay.
+                self._cached = (p.copy(), np.zeros((r.size, len(p))))
+                return np.full(r.size, DIVERGED)
+            projected_r, projected_jac, step = _project(jac_p, jac_x, r, self.w.count)
+            x0 = x0 + step
         cost = float(projected_r @ projected_r)
         if cost < self.best_cost:  # the states follow the best parameters seen so far
             self.best_cost = cost
-            self.x0 = self.x0 + step
+            self.x0 = x0
         self._cached = (p.copy(), projected_jac)
         return projected_r
 
@@ -305,32 +464,34 @@ class _Problem:
         """
         Return (d r / d p, d r / d x0 of each row's own window, r) by forward differences.
 
-        One batch: 1 + COUNT + 4 runs per window. A batch's cost is its steps' numpy overhead
-        more than its runs, so the variants cost little more than the residual alone.
+        One batch: 1 + free + states runs per window. A batch's cost is its steps' numpy
+        overhead more than its runs, so the variants cost little more than the residual
+        alone.
         """
-        n = self.w.count
-        variants = 1 + COUNT + 4
-        steps_p = 1e-6 * np.maximum(np.abs(p), 1e-3 * np.max(np.abs(p[:5])))
-        steps_p[5:] = 1e-6 * np.maximum(np.abs(p[5:]), 1e-6)
-        steps_x = np.array([1e-6, 1e-6, 1e-5, 1e-5])
-        coordinates = np.repeat(p[:, None], variants, axis=1)
-        for i in range(COUNT):
-            coordinates[i, 1 + i] += steps_p[i]
-        states = np.repeat(x0[:, None, :], variants, axis=1)  # (4, variants, n)
-        for i in range(4):
-            states[i, 1 + COUNT + i] += steps_x[i]
+        n, nx, nf = self.w.count, x0.shape[0], len(p)
+        variants = 1 + nf + nx
+        full = self.full(p)
+        steps_p = 1e-6 * np.maximum(np.abs(full), 1e-3 * np.max(np.abs(full[:5])))
+        steps_p[5:] = 1e-6 * np.maximum(np.abs(full[5:]), 1e-6)
+        steps_p = steps_p[self.free]
+        steps_x = np.array([1e-6, 1e-6, 1e-5, 1e-5, 1e-6][:nx])
+        coordinates = np.repeat(full[:, None], variants, axis=1)
+        for i, index in enumerate(self.free):
+            coordinates[index, 1 + i] += steps_p[i]
+        states = np.repeat(x0[:, None, :], variants, axis=1)  # (nx, variants, n)
+        for i in range(nx):
+            states[i, 1 + nf + i] += steps_x[i]
         theta = np.stack([base_from_coordinates(c) for c in coordinates.T], axis=1)
         theta_runs = np.repeat(theta, n, axis=1)  # variant-major: run = variant * n + window
-        q = simulate_windows(theta_runs, states.reshape(4, variants * n),
-                             np.tile(self.w.tau0, variants), np.tile(self.w.tau1, variants),
-                             np.tile(self.w.dt_s, variants), self.stiction)[self.rows]
+        batch = self.w.tiled(variants, states.reshape(nx, variants * n))
+        q = batch.simulate(theta_runs, self.stiction)[self.rows]
         q = q.reshape(q.shape[0], 2, variants, n)
         base = self._residual(q[:, :, 0])
         jac_p = np.stack([(self._residual(q[:, :, 1 + i]) - base) / steps_p[i]
-                          for i in range(COUNT)], axis=1)
+                          for i in range(nf)], axis=1)
         # Row r's derivative by its own window's initial state (the others do not move it).
-        jac_x = np.stack([(self._residual(q[:, :, 1 + COUNT + i]) - base) / steps_x[i]
-                          for i in range(4)], axis=1)
+        jac_x = np.stack([(self._residual(q[:, :, 1 + nf + i]) - base) / steps_x[i]
+                          for i in range(nx)], axis=1)
         return jac_p, jac_x, base
 
 
@@ -341,29 +502,31 @@ def _by_window(matrix, windows):
 
 def _project(jac_p, jac_x, r, windows):
     """
-    Return (P r, P J_p, the states' Gauss-Newton step (4, windows)).
+    Return (P r, P J_p, the states' Gauss-Newton step (states, windows)).
 
     P removes, window by window, what that window's initial state can explain.
     """
-    jx = _by_window(jac_x, windows)  # (n, m, 4)
+    jx = _by_window(jac_x, windows)  # (n, m, states)
     jp = _by_window(jac_p, windows)
+    nx = jx.shape[-1]
     rw = r.reshape(-1, windows).T  # (n, m)
     normal = np.einsum('wri,wrj->wij', jx, jx)
     # A little Levenberg-Marquardt damping: a window whose state the record hardly
     # determines (a joint at rest in its stiction) takes a small step, not a wild one.
-    normal = normal + (1e-3 * np.einsum('wii->wi', normal)[:, :, None] + 1e-12) * np.eye(4)
+    normal = normal + (1e-3 * np.einsum('wii->wi', normal)[:, :, None] + 1e-12) * np.eye(nx)
     step = -np.linalg.solve(normal, np.einsum('wri,wr->wi', jx, rw)[:, :, None])[:, :, 0]
-    along = np.linalg.solve(normal, np.einsum('wri,wrj->wij', jx, jp))  # (n, 4, COUNT)
+    along = np.linalg.solve(normal, np.einsum('wri,wrj->wij', jx, jp))  # (n, states, free)
     projected_r = rw + np.einsum('wri,wi->wr', jx, step)
     projected_jac = jp - np.einsum('wri,wij->wrj', jx, along)
-    return (projected_r.T.ravel(), projected_jac.transpose(1, 0, 2).reshape(-1, COUNT),
-            step.T)
+    return (projected_r.T.ravel(),
+            projected_jac.transpose(1, 0, 2).reshape(-1, jp.shape[-1]), step.T)
 
 
 def refine(segments: Sequence[Segment], start: np.ndarray,
            window_s: Sequence[float] = (0.1, 0.25, 0.5),
            stiction_velocity_radps: Sequence[float] = (0.05, 0.05), bootstrap: int = 200,
-           seed: int = 0, max_iterations: int = 25) -> OutputErrorFit:
+           seed: int = 0, max_iterations: int = 25, motor: Optional[MotorModel] = None,
+           fixed: Sequence[str] = ()) -> OutputErrorFit:
     """
     Refine ``start`` (the 9 base parameters, or all PARAMETERS) by output error in windows.
 
@@ -372,32 +535,50 @@ def refine(segments: Sequence[Segment], start: np.ndarray,
         (a coarse encoder's linear fit); long ones see the slow terms (friction) better. The
         statistics are the last fit's.
     :param bootstrap: resamples of the block bootstrap (0: none, the Jacobian's only).
+    :param motor: drive the arm by the segments' volts through this model; ``start`` then
+        ends with the motor's gain and back-EMF damping (MOTOR_PARAMETERS).
+    :param fixed: names of parameters held at their start: volts and motion alone fix the
+        parameters only up to a common scale (every torque times s moves nothing), so a
+        motor fit needs one, such as ``e`` (m1 g l1, weighed and measured).
     """
     from scipy.optimize import least_squares
+    names = MOTOR_PARAMETERS if motor is not None else PARAMETERS
     estimate = np.asarray(start, dtype=float)
+    extra = len(names) - COUNT  # a motor's start ends with its two
+    if len(estimate) not in (len(BASE_PARAMETERS) + extra, len(names)):
+        raise ValueError(f'start has {len(estimate)} values; {names} need {len(names)}')
+    unknown = set(fixed) - set(names)
+    if unknown:
+        raise ValueError(f'cannot fix {sorted(unknown)}: not among {names}')
+    free = [i for i, name in enumerate(names) if name not in fixed]
     evaluations = 0
     for length in window_s:
-        windows = cut_windows(segments, length)
+        windows = cut_windows(segments, length, motor=motor)
         if windows.count < 3:
             raise IdentificationError(f'{windows.count} windows of {length:g} s: the '
                                       'output-error fit needs at least 3')
-        p0 = coordinates_from_base(estimate)
+        p0 = coordinates_from_base(estimate, len(names))
+        if motor is not None:
+            windows = windows.with_motor_start(p0[11], p0[12])
         problem = _Problem(windows, _joint_scales(windows, p0, stiction_velocity_radps),
-                           stiction_velocity_radps)
-        lower = np.zeros(COUNT)
+                           stiction_velocity_radps, p0, free)
+        lower = np.zeros(len(names))
         lower[[1, 4]] = 1e-12  # b and e divide
+        if motor is not None:
+            lower[11] = 1e-12  # R = beta / g^2
+        lower = lower[free]
         last = length == window_s[-1]
         # The earlier fits only bring the estimate near: loose tolerances, few evaluations.
         tolerance = 1e-8 if last else 1e-4
-        result = least_squares(problem.residual, np.maximum(p0, lower), jac=problem.jac,
+        result = least_squares(problem.residual, np.maximum(p0[free], lower), jac=problem.jac,
                                bounds=(lower, np.inf), x_scale='jac',
                                max_nfev=max_iterations if last else EARLY_EVALUATIONS,
                                xtol=tolerance, ftol=tolerance)
         evaluations += result.nfev
-        estimate = base_from_coordinates(result.x)
+        estimate = base_from_coordinates(problem.full(result.x))
     jac_p, jac_x, residual = problem.settle(result.x)
     return _statistics(problem, result.x, jac_p, jac_x, residual, window_s[-1], evaluations,
-                       bootstrap, seed)
+                       bootstrap, seed, names, tuple(fixed))
 
 
 def _joint_scales(windows, p, stiction_velocity_radps):
@@ -407,8 +588,8 @@ def _joint_scales(windows, p, stiction_velocity_radps):
     The joints' angles differ in scale and resolution (the robot's arm encoder is 50 times
     coarser than its pendulum's), so each is weighted by its own misfit.
     """
-    error = simulate_windows(base_from_coordinates(p)[:, None], windows.x0, windows.tau0,
-                             windows.tau1, windows.dt_s, stiction_velocity_radps) - windows.q
+    error = windows.simulate(base_from_coordinates(p)[:, None], stiction_velocity_radps) \
+        - windows.q
     with np.errstate(all='ignore'):
         scale = np.sqrt(np.mean(error ** 2, axis=(0, 2)))
     if not np.all(np.isfinite(scale)):
@@ -418,7 +599,7 @@ def _joint_scales(windows, p, stiction_velocity_radps):
 
 def _window_blocks(jac_p, jac_x, residual, windows):
     """
-    Return each window's reduced normal matrix (n, COUNT, COUNT) and gradient (n, COUNT).
+    Return each window's reduced normal matrix (n, free, free) and gradient (n, free).
 
     Its initial state eliminated (Schur complement): ``S_w = A_w - B_w C_w^-1 B_w^T`` and
     ``s_w = g_w - B_w C_w^-1 h_w`` with A, B, C the blocks of J_w^T J_w and g, h of J_w^T r_w.
@@ -430,6 +611,10 @@ def _window_blocks(jac_p, jac_x, residual, windows):
     a = np.einsum('wri,wrj->wij', jp, jp)
     b = np.einsum('wri,wrj->wij', jp, jx)
     c = np.einsum('wri,wrj->wij', jx, jx)
+    # A state no row sees (a winding's torque in a window that starts coasting) is no
+    # unknown: a unit diagonal keeps the block invertible and its column out.
+    unseen = np.einsum('wii->wi', c) == 0.0
+    c = c + np.eye(c.shape[-1])[None] * unseen[:, None, :]
     g = np.einsum('wri,wr->wi', jp, r)
     h = np.einsum('wri,wr->wi', jx, r)
     c_inv_bt = np.linalg.solve(c, b.transpose(0, 2, 1))
@@ -437,14 +622,17 @@ def _window_blocks(jac_p, jac_x, residual, windows):
     return a - b @ c_inv_bt, g - np.einsum('wij,wj->wi', b, c_inv_h)
 
 
-def _statistics(problem, p, jac_p, jac_x, residual, window_s, iterations, bootstrap, seed):
-    n = problem.w.count
-    dof = max(residual.size - COUNT - 4 * n, 1)
+def _statistics(problem, p_free, jac_p, jac_x, residual, window_s, iterations, bootstrap,
+                seed, names, fixed):
+    n, nx = problem.w.count, problem.x0.shape[0]
+    nf = len(p_free)
+    dof = max(residual.size - nf - nx * n, 1)
     sigma2 = float(residual @ residual) / dof
     normal, gradient = _window_blocks(jac_p, jac_x, residual, n)
-    mapping = _map_jacobian(p)
+    p = problem.full(p_free)
+    mapping = _map_jacobian(p)[:, problem.free]  # a fixed coordinate has no spread
     covariance = mapping @ (sigma2 * np.linalg.pinv(normal.sum(axis=0))) @ mapping.T
-    boot_std = np.zeros(COUNT)
+    boot_std = np.zeros(len(p))
     if bootstrap > 1:
         rng = np.random.default_rng(seed)
         weights = np.stack([np.bincount(rng.integers(0, n, n), minlength=n)
@@ -456,7 +644,7 @@ def _statistics(problem, p, jac_p, jac_x, residual, window_s, iterations, bootst
     r = residual.reshape(-1, 2, n) * problem.scale[None, :, None]
     rms = tuple(float(np.sqrt(np.mean(r[:, j] ** 2))) for j in (0, 1))
     return OutputErrorFit(base_from_coordinates(p), covariance, boot_std, rms, n, window_s,
-                          iterations, problem.stiction)
+                          iterations, problem.stiction, tuple(names), fixed)
 
 
 # The Savitzky-Golay windows (samples) the linear start is tried with: from +-5 ms, right for a
