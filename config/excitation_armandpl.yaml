@@ -17,6 +17,11 @@ controller:
       swing_limit_rad: 2.5
       arm_kp_nm_per_rad: 0.005
       arm_kd_nms_per_rad: 0.0005
+      # 1 s of zero torque after each 3 s: zero duty leaves the bridge open, the motor coasts,
+      # and the arm's own friction shows apart from the back-EMF damping (r^2 Kt Ke / R =
+      # 0.27 N m s/rad, 900 times it), which acts whenever the arm is driven.
+      drive_s: 3.0
+      rest_s: 1.0
 hardware_driver:
   ros__parameters:
     # The gate opens once the pendulum hangs still, and stays open (docs/hardware.md).

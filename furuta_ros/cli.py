@@ -210,6 +210,9 @@ def build_parser():
     identify.add_argument('--nominal', nargs='+', metavar='FILE',
                           help='the nominal plant to compare with (parameter files; default: '
                                'the one the bags name, else plant_pendulum_length.yaml)')
+    identify.add_argument('--motor', nargs='+', metavar='FILE',
+                          help="the nominal motor a hardware bag's volts drive (parameter "
+                               'files; default: motor_armandpl.yaml); its L / R is held')
     identify.add_argument('--stiction-velocity', nargs=2, type=float, metavar=('ARM', 'PEND'),
                           help="the model's stiction speeds, rad/s (default: the nominal "
                                "plant's, raised until an RK4 step of the record is stable)")

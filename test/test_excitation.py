@@ -114,6 +114,19 @@ def test_no_signal_and_no_centring_is_a_free_oscillation():
     assert np.max(result.state[:, 1]) > math.pi + 0.2  # it swings through hanging
 
 
+def test_rests_give_exactly_zero_torque_centring_included():
+    """drive_s of excitation, then rest_s of 0 N m: the motor coasts."""
+    law = ExcitationLaw(1e-3, Signal('multisine', 0.2, 5.0, 10.0), 0.5, arm_kp_nm_per_rad=1.0,
+                        arm_kd_nms_per_rad=0.1, ramp_s=0.0, rest_s=1.0, drive_s=2.0)
+    result = run(law, seconds=9.0)
+    resting = (result.t % 3.0) >= 2.0
+    assert np.all(result.u[resting] == 0.0)
+    assert np.mean(result.u[~resting] != 0.0) > 0.99
+    assert np.mean(resting) == pytest.approx(1.0 / 3.0, abs=0.01)
+    with pytest.raises(ValueError, match='rest_s'):
+        ExcitationLaw(1e-3, Signal('multisine'), 0.5, rest_s=-1.0)
+
+
 def test_the_signal_follows_the_stamps_not_the_calls():
     """Plant time: two laws fed the same stamps agree, whatever the first stamp is."""
     a = ExcitationLaw(1e-3, Signal('multisine'), 1.0, ramp_s=0.0)

@@ -17,6 +17,7 @@ from furuta_ros.bag.reader import BagReader
 from furuta_ros.core.plant import DEFAULT_PLANT_FILE
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
+import numpy as np
 import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
@@ -253,6 +254,32 @@ def test_the_driver_serves_the_contract_and_is_recorded_like_the_simulator(rig_f
     assert row['messages']['/joint_states'] > 2000 and 'fell' in row
     with BagReader(str(bag)) as reader:
         assert '/effort_controller/commands' in reader.topics
+    _check_motor_record(str(bag))
+
+
+def _check_motor_record(bag):
+    """
+    Check the bag's /hardware_driver/motor: one message per state, paired as identify reads.
+
+    Each duty gives its state's effort through the motor model at the driver's speed
+    estimate (not recorded), so of the duty sequence shifted by -1, 0 and +1 states the
+    unshifted one follows the efforts best; zero effort is zero duty nearly always (a torque
+    too small for one duty step is the exception); the device's clock advances by about a
+    period from state to state.
+    """
+    from furuta_ros.analysis.identification import _motor_volts
+    from furuta_ros.analysis.bags import load_bag
+    run = load_bag(bag)
+    volts, device_t = _motor_volts(bag, run)
+    assert len(volts) == len(run.t) and np.all(np.abs(volts) <= 24.0)
+    effort = run.applied[:, 0]
+    assert np.mean((volts == 0.0) == (effort == 0.0)) > 0.99
+    middle = slice(1, -1)
+    fit = {shift: np.corrcoef(np.roll(volts, shift)[middle], effort[middle])[0, 1]
+           for shift in (-1, 0, 1)}
+    assert fit[0] > max(fit[-1], fit[1]), fit
+    steps = np.diff(device_t)
+    assert np.all(steps > 0.0) and 0.5e-3 < np.median(steps) < 2e-3
 
 
 # The held median each controller keeps, in degrees. LQR: under 1. The dual ANN as printed sits

@@ -203,3 +203,77 @@ def test_every_plant_of_config_comes_back_through_the_robots_encoders(files):
         assert np.all(fit.estimate[5:9] < 1e-4)
     else:  # a level the plant does not have (the QUBE's pendulum Coulomb) within 1e-5
         assert fit.estimate[5:9] == pytest.approx(truth(plant)[5:], rel=0.1, abs=1e-5)
+
+
+def drive_by_volts(plant, motor, law, seconds, substep_s=5e-4):
+    """
+    Run the robot as fake_device does, driven by a driver's duty; return what a bag holds.
+
+    The law's torque becomes a duty as the driver's (MotorParams.duty_for at a filtered speed
+    of the quantised arm angle); the winding (core.motor.Winding) turns the plant in substeps
+    of ``substep_s``. Returns t, the quantised angles, the volts and the efforts, each value
+    of the period that ended at its sample (/joint_states' convention).
+    """
+    from furuta_ros.core.motor import Winding
+    winding = Winding(motor)
+    steps = int(round(seconds * 1e3))
+    x, speed, previous = (0.0, math.pi, 0.0, 0.0), 0.0, None
+    q = np.empty((steps + 1, 2))
+    duty, effort = np.zeros(steps + 1), np.zeros(steps + 1)
+    for k in range(steps + 1):
+        q[k] = quantise(np.array(x[:2]))
+        if previous is not None:
+            speed = 0.8 * speed + 0.2 * (q[k, 0] - previous) * 1e3
+        previous = q[k, 0]
+        if k == steps:
+            break
+        torque = law.step(k * 1e-3, q[k, 0], q[k, 1], speed, 0.0)
+        if torque:
+            duty[k + 1], effort[k + 1] = motor.duty_for(torque, speed)
+        for _ in range(int(round(1e-3 / substep_s))):
+            x, _ = winding.drive(plant, x, duty[k + 1], substep_s)
+    return np.arange(steps + 1) * 1e-3, q, duty * motor.supply_v, effort
+
+
+@pytest.mark.simulation
+def test_the_fit_through_the_motor_recovers_the_plant_and_the_motor():
+    """
+    The robot driven by volts (a driver's record): plant and motor come back through encoders.
+
+    Upstream's robot drawn +-10 %, its motor not the nominal (R +10 %, Kt = Ke -7 %, the
+    winding's 30 ms); an excitation with rests (the motor coasts 1 s in 4). e is held at the
+    truth (the pendulum weighed): the rest is fixed only up to that scale.
+    """
+    from dataclasses import replace
+    from furuta_ros.core import refine
+    from furuta_ros.core.batch import draw_plants
+    from furuta_ros.core.excitation import ExcitationLaw, Signal
+    from furuta_ros.core.motor import MotorParams
+    from furuta_ros.core.plant import FrictionParams
+    nominal = PlantParams.load('plant_armandpl.yaml')
+    plant = replace(draw_plants(nominal.without_friction(), 1, seed=3, spread=0.1)[0],
+                    friction=FrictionParams((3e-4, 2e-4), (8e-3, 0.0), (8e-3, 0.0),
+                                            (0.05, 0.05)))
+    motor = MotorParams.load('motor_armandpl.yaml')
+    robot = replace(motor, resistance_ohm=8.8, torque_constant_nm_per_a=0.235 * 0.93,
+                    back_emf_constant_vs_per_rad=0.235 * 0.93, inductance_h=0.264)
+    law = ExcitationLaw(1e-3, Signal('multisine', 0.2, 5.0, 10.0, 40), 0.2, 2.0 * math.pi,
+                        2.5, 0.005, 0.0005, rest_s=1.0, drive_s=3.0)
+    t, q, volts, effort = drive_by_volts(plant, robot, law, 30.0)
+    assert np.mean(volts == 0.0) > 0.2  # the rests coast
+    q[:, 1] = np.unwrap(q[:, 1])
+    segments = [refine.Segment(t[i:i + 5000], q[i:i + 5000], effort[i:i + 5000],
+                               np.zeros(5000), volts=volts[i:i + 5000])
+                for i in range(0, 30000, 5000)]
+    gain = motor.gear_ratio * motor.torque_constant_nm_per_a / motor.resistance_ohm
+    damping = gain * motor.gear_ratio * motor.back_emf_constant_vs_per_rad
+    start = list(nominal.k[:4]) + [plant.k[4], 1e-3, 5e-3, 1e-4, 1e-4, 5e-3, 1e-4, gain,
+                                   damping]
+    fit = refine.refine(segments, start, stiction_velocity_radps=(0.05, 0.05), bootstrap=0,
+                        motor=refine.MotorModel(robot.electrical_time_constant_s),
+                        fixed=('e',))
+    assert fit.names == refine.MOTOR_PARAMETERS and fit.std[4] == 0.0
+    assert fit.estimate[:5] == pytest.approx(plant.k, rel=0.02)
+    assert fit.estimate[[5, 6, 7]] == pytest.approx([3e-4, 8e-3, 2e-4], rel=0.1)
+    r, kt = robot.gear_ratio, robot.torque_constant_nm_per_a
+    assert fit.estimate[11:] == pytest.approx([r * kt / 8.8, r * r * kt * kt / 8.8], rel=0.02)

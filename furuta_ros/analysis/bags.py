@@ -34,6 +34,7 @@ class BagRun:
     custom: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
     skipped: dict = field(default_factory=dict)  # damaged chunks left out, and their messages
+    start_ns: int = 0  # the first state's stamp: ``t`` counts from it
 
     @property
     def u(self):
@@ -123,7 +124,7 @@ def load_bag(bag, skip_damaged=False):
         return BagRun(bag=bag, t=(stamps - stamps[0]) * 1e-9, state=state, applied=applied,
                       custom=reader.custom_data(),
                       counts={t: c for t, (_, c) in reader.topics.items()},
-                      skipped=dict(reader.skipped))
+                      skipped=dict(reader.skipped), start_ns=int(stamps[0]))
 
 
 def run_metrics(run):

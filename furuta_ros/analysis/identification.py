@@ -28,10 +28,11 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .bags import find_bags, load_bag
-from ..bag.reader import BagError
+from ..bag.reader import BagError, BagReader
 from ..core import refine
-from ..core.contract import COMMAND_TOPIC
+from ..core.contract import COMMAND_TOPIC, MOTOR_FIELDS, MOTOR_TOPIC
 from ..core.identify import BASE_PARAMETERS, IdentificationError, physical
+from ..core.motor import MotorParams
 from ..core.params import config_path, ParameterError
 from ..core.plant import check_step, DEFAULT_PLANT_FILE, FrictionParams, PlantParams
 
@@ -57,6 +58,12 @@ CLIP_MARGIN = 1.1
 # Replay errors within this fraction of each other are a tie: a plant identified as the
 # nominal one replays it to the 7th digit, not better.
 TIE = 0.01
+# The firmware's micros() is a uint32 (hardware.protocol.STAMP_WRAP).
+DEVICE_CLOCK_WRAP_S = 2 ** 32 * 1e-6
+# A fit through the motor starts each friction level at least this fraction of e (N m).
+MOTOR_START_FLOOR = 1e-3
+# The motor a driver's record is fitted through unless --motor names another.
+MOTOR_FILE = 'motor_armandpl.yaml'
 # Two-sided 95 % interval of a normal estimate.
 Z95 = 1.959964
 
@@ -72,6 +79,7 @@ class Record:
     tau0: np.ndarray
     tau1: np.ndarray
     custom: dict
+    volts: Optional[np.ndarray] = None  # a driver's duty times supply, per state's period
 
 
 def read_record(bag: str) -> Record:
@@ -81,10 +89,51 @@ def read_record(bag: str) -> Record:
         raise IdentificationError(f'{bag}: {len(run.t)} state(s): nothing to identify')
     q = run.state[:, :2].copy()
     q[:, 1] = np.unwrap(q[:, 1])
-    record = Record(bag, run.t, q, run.state[:, 2:].copy(), run.applied[:, 0].copy(),
-                    run.applied[:, 1].copy(), run.custom)
+    volts, device_t = _motor_volts(bag, run)
+    record = Record(bag, run.t if device_t is None else device_t, q, run.state[:, 2:].copy(),
+                    run.applied[:, 0].copy(), run.applied[:, 1].copy(), run.custom, volts)
     _check_excitation(record, run)
     return record
+
+
+def _motor_volts(bag, run):
+    """
+    Return (volts over each state's period, the device's times) from MOTOR_TOPIC, or Nones.
+
+    Each message names its state by stamp (``data[0]``, s); a state without one (lost) makes
+    the record's volts unknown there, and the record is refused: its volts are its input.
+    The times are the device's clock at each measurement (``data[3]``), from the first state
+    on, unwrapped: the host's stamps are the answers' arrivals, which the link's latency
+    jitters by a fraction of a period, and through the motor the fit's torque is the small
+    difference of the drive and the back-EMF, which a step's wrong length spoils.
+    """
+    if not run.counts.get(MOTOR_TOPIC):
+        return None, None
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    with BagReader(bag) as reader:
+        rows = [deserialize_message(p, Float64MultiArray).data
+                for p in reader.payloads(MOTOR_TOPIC)]
+    rows = np.array([r for r in rows if len(r) == len(MOTOR_FIELDS)], dtype=float)
+    if len(rows) < len(run.t):
+        raise IdentificationError(
+            f'{bag}: {len(rows)} {MOTOR_TOPIC} messages for {len(run.t)} states: the volts '
+            'are unknown where they are missing (record without loss)')
+    rows = rows[np.argsort(rows[:, 0], kind='stable')]
+    stamps_s = run.start_ns * 1e-9 + run.t
+    index = np.clip(np.searchsorted(rows[:, 0], stamps_s), 1, len(rows) - 1)
+    before, after = np.abs(rows[index - 1, 0] - stamps_s), np.abs(rows[index, 0] - stamps_s)
+    nearest = np.where(before < after, index - 1, index)
+    off = np.abs(rows[nearest, 0] - stamps_s)
+    if np.max(off) > 1e-6:
+        raise IdentificationError(f'{bag}: a state has no {MOTOR_TOPIC} message of its stamp '
+                                  f'(nearest {np.max(off):.3g} s away)')
+    rows = rows[nearest]
+    device_s = np.unwrap(rows[:, 3], period=DEVICE_CLOCK_WRAP_S)
+    if np.any(np.diff(device_s) <= 0.0):
+        raise IdentificationError(f'{bag}: the device clock of {MOTOR_TOPIC} does not advance '
+                                  'from state to state')
+    return rows[:, 1] * rows[:, 2], device_s - device_s[0]
 
 
 def _check_excitation(record, run):
@@ -115,7 +164,6 @@ def _clipped_share(record, run):
     """Return the share of states whose applied torque fell short of the command, or None."""
     if not run.counts.get(COMMAND_TOPIC):
         return None
-    from ..bag.reader import BagReader
     with BagReader(record.bag) as reader:
         commands = np.array([_command_value(p) for p in reader.payloads(COMMAND_TOPIC)])
     applied = np.abs(record.tau0[1:])
@@ -164,7 +212,8 @@ def segments_of(record: Record):
     for k, block in enumerate(blocks):
         segment = refine.Segment(record.t_s[block], record.q[block], record.tau0[block],
                                  record.tau1[block], f'{record.bag} [{record.t_s[block[0]]:.3f}, '
-                                 f'{record.t_s[block[-1]]:.3f}] s')
+                                 f'{record.t_s[block[-1]]:.3f}] s',
+                                 None if record.volts is None else record.volts[block])
         (held if k in held_out else fit).append(segment)
     return fit, held
 
@@ -207,20 +256,37 @@ def model_stiction(nominal: PlantParams, start: np.ndarray, h_s: float,
     return tuple(float(v) for v in speeds)
 
 
-def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S) -> dict:
+def motor_constants(motor: MotorParams) -> tuple:
+    """Return (g, beta) of a motor: N m per volt, N m s per rad (refine.MotorModel)."""
+    r, kt = motor.gear_ratio, motor.torque_constant_nm_per_a
+    return (r * kt / motor.resistance_ohm,
+            r * r * kt * motor.back_emf_constant_vs_per_rad / motor.resistance_ohm)
+
+
+def motor_model(motor: MotorParams) -> refine.MotorModel:
+    """Return the fit's model of ``motor``: its winding's L / R."""
+    return refine.MotorModel(motor.electrical_time_constant_s)
+
+
+def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S,
+           motor: Optional[tuple] = None) -> dict:
     """
-    Return the RMS error per state of ``plant`` replaying the segments' recorded torques.
+    Return the RMS error per state of ``plant`` replaying the segments' recorded input.
 
     Window by window, from the state the record shows at each window's start, as the fit
     does; angles against the record, rates against the record's smoothed derivative.
+    ``motor``: (MotorModel, g, beta) to replay a driver's volts through, instead of the
+    recorded torques.
     """
-    windows = refine.cut_windows(segments, window_s)
+    windows = refine.cut_windows(segments, window_s, motor=motor[0] if motor else None)
     f = plant.friction or FrictionParams()
     theta = np.array(list(plant.k) + [f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
                                       f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1],
-                                      f.coulomb_static_nm[0], f.coulomb_static_nm[1]])
-    q, dq = refine.simulate_windows(theta, windows.x0, windows.tau0, windows.tau1,
-                                    windows.dt_s, f.stiction_velocity_radps, rates=True)
+                                      f.coulomb_static_nm[0], f.coulomb_static_nm[1]]
+                     + (list(motor[1:]) if motor else []))
+    if motor:
+        windows = windows.with_motor_start(*motor[1:])
+    q, dq = windows.simulate(theta, f.stiction_velocity_radps, rates=True)
     measured_rate = np.gradient(windows.q, windows.h_s, axis=0)
     with np.errstate(all='ignore'):
         errors = [q[:, 0] - windows.q[:, 0], q[:, 1] - windows.q[:, 1],
@@ -234,10 +300,17 @@ def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S) -> d
 
 def identify(bags: Sequence[str], out_dir: str, nominal_files: Sequence[str] = (),
              stiction: Optional[Sequence[float]] = None, bootstrap: int = 200, seed: int = 0,
-             figures: bool = True) -> dict:
-    """Identify the plant of the bags at ``bags``; write the files; return the results."""
+             figures: bool = True, motor_files: Sequence[str] = ()) -> dict:
+    """
+    Identify the plant of the bags at ``bags``; write the files; return the results.
+
+    Bags with a driver's motor topic are fitted through the motor (``motor_files``, default
+    MOTOR_FILE): the volts are the input, e is held at the nominal plant's as the scale, and
+    the motor's gain and back-EMF give its Kt and R (``motor_identified.yaml``).
+    """
     paths = [bag for path in bags for bag in find_bags(path)]
     records = [read_record(bag) for bag in paths]
+    through_motor = _through_motor(records)
     fit_segments, held_segments = [], []
     for record in records:
         fit, held = segments_of(record)
@@ -248,20 +321,132 @@ def identify(bags: Sequence[str], out_dir: str, nominal_files: Sequence[str] = (
     start, smoothing, _ = refine.choose_start(fit_segments, stiction_velocity_radps=(
         nominal.friction.stiction_velocity_radps if nominal.friction else (0.05, 0.05)))
     speeds = model_stiction(nominal, start.estimate, h, stiction)
-    fit = refine.refine(fit_segments, start.estimate, stiction_velocity_radps=speeds,
-                        bootstrap=bootstrap, seed=seed)
+    motor = None
+    if through_motor:
+        motor_files = [config_path(f) for f in (motor_files or [MOTOR_FILE])]
+        motor = MotorParams.load(*motor_files)
+        model, g, beta = motor_model(motor), *motor_constants(motor)
+        fit = refine.refine(fit_segments, _motor_start(nominal) + [g, beta],
+                            stiction_velocity_radps=speeds, bootstrap=bootstrap, seed=seed,
+                            motor=model, fixed=('e',))
+        replayed = {'identified': (model, *fit.estimate[11:13]), 'nominal': (model, g, beta)}
+    else:
+        fit = refine.refine(fit_segments, start.estimate, stiction_velocity_radps=speeds,
+                            bootstrap=bootstrap, seed=seed)
+        replayed = {'identified': None, 'nominal': None}
     identified = refine.plant_of(fit.estimate, nominal, speeds)
-    validation = {'identified': replay(identified, held_segments)[0],
-                  'nominal': replay(nominal, held_segments)[0]}
+    validation = {'identified': replay(identified, held_segments,
+                                       motor=replayed['identified'])[0],
+                  'nominal': replay(nominal, held_segments, motor=replayed['nominal'])[0]}
     results = _results(paths, records, fit_segments, held_segments, files, nominal, start,
                        smoothing, fit, identified, validation)
     os.makedirs(out_dir, exist_ok=True)
+    if motor is not None:
+        results['motor'] = _motor_results(fit, motor, motor_files, nominal)
+        write_motor_file(results['motor'], results,
+                         os.path.join(out_dir, 'motor_identified.yaml'))
     write_plant_file(identified, results, os.path.join(out_dir, 'plant_identified.yaml'))
     with open(os.path.join(out_dir, 'identification.json'), 'w', encoding='utf-8') as handle:
         json.dump(results, handle, indent=1)
-    figure_files = _figures(identified, nominal, held_segments, out_dir) if figures else []
+    figure_files = (_figures(identified, nominal, held_segments, out_dir, replayed)
+                    if figures else [])
     _write_report(results, figure_files, os.path.join(out_dir, 'report.md'))
     return results
+
+
+def _through_motor(records):
+    """Return whether the records hold a driver's volts (all of them, or none)."""
+    holding = [r.volts is not None for r in records]
+    if any(holding) and not all(holding):
+        raise IdentificationError("some bags hold the motor's volts and some do not: identify "
+                                  'the hardware bags and the simulator bags apart')
+    return all(holding)
+
+
+def _motor_start(nominal):
+    """
+    Return the start of a fit through the motor: the nominal plant, friction included.
+
+    The linear start regresses the driver's efforts, the torques it asked for with the
+    back-EMF of its own speed estimate: their error passes for arm inertia and friction
+    (several times a, 20 times the arm's viscous friction on the emulated robot), and the
+    output error from there ends in another minimum. Volts and motion fix the parameters
+    only up to a common scale (every torque, the motor's included, times s moves nothing):
+    e = m1 g l1, weighed and measured, sets it, and the fit holds it.
+    """
+    f = nominal.friction or FrictionParams()
+    friction = np.array([f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
+                         f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1],
+                         f.coulomb_static_nm[0], f.coulomb_static_nm[1]])
+    # Off the bound: a level that starts at exactly 0 held the whole fit at its start (the
+    # trust region's steps shrank to nothing on the emulated robot).
+    floor = MOTOR_START_FLOOR * nominal.k[4]
+    return list(nominal.k) + list(np.maximum(friction, floor))
+
+
+def _motor_results(fit, motor, motor_files, nominal):
+    """
+    Return the motor's identified constants: g, beta with their std, and Kt, R, L.
+
+    With Ke = Kt (SI units), ``beta / g = r Kt`` and ``R = beta / g^2``; the winding's L / R
+    is the motor file's (held, not fitted). Their std by the delta method from g and beta's
+    covariance.
+    """
+    names = list(fit.names)
+    i, j = names.index('motor_gain'), names.index('back_emf_damping')
+    g, beta = float(fit.estimate[i]), float(fit.estimate[j])
+    cov = fit.covariance[np.ix_([i, j], [i, j])]
+    scale = np.diag([max(fit.std[i] / max(fit.jacobian_std[i], 1e-300), 1.0),
+                     max(fit.std[j] / max(fit.jacobian_std[j], 1e-300), 1.0)])
+    cov = scale @ cov @ scale  # the reported (larger) std's
+    r = motor.gear_ratio
+    kt, resistance = beta / (g * r), beta / (g * g)
+    grad_kt = np.array([-beta / (g * g * r), 1.0 / (g * r)])
+    grad_r = np.array([-2.0 * beta / g ** 3, 1.0 / (g * g)])
+
+    def std(grad):
+        return float(np.sqrt(max(grad @ cov @ grad, 0.0)))
+    tau_e = motor.electrical_time_constant_s
+    return {
+        'gain_nm_per_v': {'value': g, 'std': float(np.sqrt(cov[0, 0]))},
+        'back_emf_damping_nms_per_rad': {'value': beta, 'std': float(np.sqrt(cov[1, 1]))},
+        'torque_constant_nm_per_a': {'value': kt, 'std': std(grad_kt)},
+        'resistance_ohm': {'value': resistance, 'std': std(grad_r)},
+        'inductance_h': tau_e * resistance,
+        'gear_ratio': r, 'supply_v': motor.supply_v,
+        'nominal_files': [os.path.basename(f) for f in motor_files],
+        'nominal': {'gain_nm_per_v': motor_constants(motor)[0],
+                    'back_emf_damping_nms_per_rad': motor_constants(motor)[1],
+                    'torque_constant_nm_per_a': motor.torque_constant_nm_per_a,
+                    'resistance_ohm': motor.resistance_ohm},
+        'anchor': {'parameter': 'e', 'value': float(nominal.k[4]),
+                   'why': 'volts fix the motion only up to a common scale of every torque: '
+                          "e = m1 g l1 is held at the nominal plant's"},
+    }
+
+
+def write_motor_file(motor: dict, results: dict, path: str) -> None:
+    """Write the identified motor as a parameter file in the form of config/motor_*.yaml."""
+    kt = motor['torque_constant_nm_per_a']['value']
+    lines = [
+        f'# Identified by furuta-ros identify on {results["created"]} from:',
+        *[f'#   {bag}' for bag in results['bags']],
+        '# Kt and R from the fitted gain r Kt / R and back-EMF damping r^2 Kt Ke / R with',
+        "# Ke = Kt (SI units); the scale from e held at the nominal plant's; L keeps the",
+        "# nominal L / R (not fitted); gear ratio and supply are the nominal's ("
+        + ', '.join(motor['nominal_files']) + ').',
+        '/**:',
+        '  ros__parameters:',
+        '    motor:',
+        f'      supply_v: {motor["supply_v"]:.9g}',
+        f'      resistance_ohm: {motor["resistance_ohm"]["value"]:.9g}',
+        f'      gear_ratio: {motor["gear_ratio"]:.9g}',
+        f'      torque_constant_nm_per_a: {kt:.9g}',
+        f'      back_emf_constant_vs_per_rad: {kt:.9g}',
+        f'      inductance_h: {motor["inductance_h"]:.9g}',
+    ]
+    with open(path, 'w', encoding='utf-8') as handle:
+        handle.write('\n'.join(lines) + '\n')
 
 
 def _verdict(validation):
@@ -279,7 +464,7 @@ def _verdict(validation):
 
 def _results(paths, records, fit_segments, held_segments, files, nominal, start, smoothing,
              fit, identified, validation):
-    names = refine.PARAMETERS
+    names = fit.names
     std = fit.std
     estimates = {name: {'value': float(v), 'std': float(s), 'jacobian_std': float(j),
                         'bootstrap_std': float(b),
@@ -349,12 +534,12 @@ def write_plant_file(plant: PlantParams, results: dict, path: str) -> None:
         handle.write('\n'.join(lines) + '\n')
 
 
-def _figures(identified, nominal, held_segments, out_dir):
+def _figures(identified, nominal, held_segments, out_dir, replayed):
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    _, (windows, q_id) = replay(identified, held_segments)
-    _, (_, q_nom) = replay(nominal, held_segments)
+    _, (windows, q_id) = replay(identified, held_segments, motor=replayed['identified'])
+    _, (_, q_nom) = replay(nominal, held_segments, motor=replayed['nominal'])
     shown = min(windows.count, 6)
     fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     t = np.arange(windows.q.shape[0]) * windows.h_s
@@ -403,7 +588,10 @@ def _write_report(results, figure_files, path):
               '## Physical parameters', '',
               '| parameter | value |', '|---|---|']
     lines += [f'| {k} | {v:.6g} |' for k, v in results['physical'].items()]
-    lines += ['', 'The arm mass enters eq. (1) only through I0: not identifiable.', '',
+    lines += ['', 'The arm mass enters eq. (1) only through I0: not identifiable.', '']
+    if 'motor' in results:
+        lines += _motor_report(results['motor'])
+    lines += [
               '## Replay of held-out data', '',
               '| plant | windows | q0 RMSE (rad) | q1 RMSE (rad) | dq0 RMSE (rad/s) | '
               'dq1 RMSE (rad/s) |', '|---|---|---|---|---|---|']
@@ -419,18 +607,38 @@ def _write_report(results, figure_files, path):
         handle.write('\n'.join(lines) + '\n')
 
 
+def _motor_report(motor):
+    """Return the report's lines on the motor identified through a driver's volts."""
+    rows = (('gain r Kt / R (N m/V)', 'gain_nm_per_v'),
+            ('back-EMF damping r^2 Kt Ke / R (N m s/rad)', 'back_emf_damping_nms_per_rad'),
+            ('torque constant Kt = Ke (N m/A)', 'torque_constant_nm_per_a'),
+            ('resistance R (ohm)', 'resistance_ohm'))
+    lines = ['## Motor', '',
+             'Fitted through the volts the driver recorded (duty times supply), with the '
+             "back-EMF of the simulated speed; e is held at the nominal plant's "
+             f'({motor["anchor"]["value"]:.6g} N m) as the scale. L / R is held from '
+             f'{", ".join(motor["nominal_files"])}.', '',
+             '| constant | value | std | nominal |', '|---|---|---|---|']
+    for label, key in rows:
+        lines.append(f'| {label} | {motor[key]["value"]:.6g} | {motor[key]["std"]:.3g} | '
+                     f'{motor["nominal"][key]:.6g} |')
+    return lines + ['']
+
+
 def main(args) -> int:
     """Handle ``furuta-ros identify``; return the exit code."""
     try:
         results = identify(args.bag, args.out, args.nominal or (), args.stiction_velocity,
-                           args.bootstrap, args.seed, figures=not args.no_figures)
-    except (IdentificationError, BagError, FileNotFoundError) as error:
+                           args.bootstrap, args.seed, figures=not args.no_figures,
+                           motor_files=getattr(args, 'motor', None) or ())
+    except (IdentificationError, BagError, FileNotFoundError, ParameterError) as error:
         print(f'furuta-ros identify: error: {error}', file=sys.stderr)
         return 2
     verdict = results['validation']['verdict']
+    motor = ', motor_identified.yaml' if 'motor' in results else ''
     print(f'identified from {len(results["bags"])} bag(s): wrote {args.out}/'
-          f'plant_identified.yaml, identification.json, report.md; replay of held-out data: '
-          f'{verdict}')
+          f'plant_identified.yaml{motor}, identification.json, report.md; replay of held-out '
+          f'data: {verdict}')
     return 0
 
 

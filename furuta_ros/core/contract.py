@@ -28,6 +28,11 @@ REFERENCE_TOPIC = '/arm_reference'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 CLOCK_TOPIC = '/clock'
 TRUE_STATE_TOPIC = '/fake_device/true_state'  # the fake device's ``~/true_state``
+# The hardware driver's ``~/motor``, one per published state: its stamp, the duty over the
+# period that ended at it, the supply, the device's clock at its measurement
+# (furuta_ros.nodes.hardware_driver).
+MOTOR_TOPIC = '/hardware_driver/motor'
+MOTOR_FIELDS = ('stamp_s', 'duty', 'supply_v', 'device_s')
 
 
 @dataclass(frozen=True)
@@ -63,12 +68,14 @@ TOPICS = (
           ('CLOCK', 'REPLAY'), ('every node under use_sim_time', 'recorder'), ('RECORD',)),
     Topic(TRUE_STATE_TOPIC, 'sensor_msgs/msg/JointState', ('fake_device',), ('TRUTH',),
           ('tests',), ('TRUTH',)),
+    Topic(MOTOR_TOPIC, 'std_msgs/msg/Float64MultiArray', ('hardware_driver',), ('SIGNALS',),
+          ('recorder',), ('RECORD',)),
 )
 TOPIC_TYPES = {topic.name: topic.type_name for topic in TOPICS}
 # What the recorder records by default, and the order in which ``furuta-ros run`` checks a
 # run's bag against what the nodes published.
 RECORDED_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, DISTURBANCE_TOPIC, INTERNALS_TOPIC,
-                   DIAGNOSTICS_TOPIC, CLOCK_TOPIC)
+                   DIAGNOSTICS_TOPIC, CLOCK_TOPIC, MOTOR_TOPIC)
 
 
 NS_PER_S = 1_000_000_000

@@ -123,6 +123,10 @@ class ExcitationLaw(Controller):
     :param arm_kp_nm_per_rad, arm_kd_nms_per_rad: a PD term that keeps the arm near its start
         (0, 0: none; the arm is free and only the limits hold it). It adds to the signal.
     :param ramp_s: the signal's amplitude rises linearly over this time (no step at the start).
+    :param rest_s, drive_s: after each ``drive_s`` of excitation, ``rest_s`` of exactly zero
+        torque, centring included: the motor coasts (zero duty leaves the robot's bridge
+        open), so the record shows the arm's own friction apart from the motor's back-EMF,
+        which damps the arm whenever it is driven.
     """
 
     name = 'excitation'
@@ -131,7 +135,7 @@ class ExcitationLaw(Controller):
 
     def __init__(self, dt_s, signal, amplitude_nm, arm_limit_rad=math.pi,
                  swing_limit_rad=2.0, arm_kp_nm_per_rad=0.0, arm_kd_nms_per_rad=0.0,
-                 ramp_s=1.0, max_torque_nm=math.inf):
+                 ramp_s=1.0, max_torque_nm=math.inf, rest_s=0.0, drive_s=3.0):
         if not 0.0 <= amplitude_nm < math.inf:
             raise ValueError('amplitude_nm must be >= 0 and finite')
         if not (arm_limit_rad > 0.0 and 0.0 < swing_limit_rad <= math.pi and ramp_s >= 0.0):
@@ -141,6 +145,9 @@ class ExcitationLaw(Controller):
         self.arm_limit_rad, self.swing_limit_rad = float(arm_limit_rad), float(swing_limit_rad)
         self.arm_kp, self.arm_kd = float(arm_kp_nm_per_rad), float(arm_kd_nms_per_rad)
         self.ramp_s = float(ramp_s)
+        if not (0.0 <= rest_s < math.inf and 0.0 < drive_s < math.inf):
+            raise ValueError('need rest_s >= 0 and drive_s > 0, both finite')
+        self.rest_s, self.drive_s = float(rest_s), float(drive_s)
         super().__init__(dt_s, max_torque_nm)
 
     def _reset(self):
@@ -161,6 +168,9 @@ class ExcitationLaw(Controller):
         elif self.paused and (arm < RESUME_FRACTION * self.arm_limit_rad
                               and swing < RESUME_FRACTION * self.swing_limit_rad):
             self.paused = False
+        if self.rest_s and elapsed % (self.drive_s + self.rest_s) >= self.drive_s:
+            self.signals = [0.0, float(self.paused), float(self.pauses)]
+            return 0.0  # resting: the motor coasts
         ramp = 1.0 if elapsed >= self.ramp_s else max(elapsed, 0.0) / self.ramp_s
         excitation = 0.0 if self.paused else ramp * self.amplitude_nm * self.signal.at(elapsed)
         self.signals = [excitation, float(self.paused), float(self.pauses)]

@@ -21,7 +21,11 @@ Messages are tuples; node -> loop: ``('command', torque, received_ns, basis)`` (
 number of the newest state the node had published), requests ``('configure', reset_device)``,
 ``('activate',)``, ``('deactivate',)``, ``('estop',)``, ``('reset',)``, ``('release',)``,
 ``('stop',)``, each answered by ``('reply', name, success, message)``. Loop -> node:
-``('state', number, stamp_ns, q0, q1, dq0, dq1, applied_torque)`` while active,
+``('state', number, stamp_ns, q0, q1, dq0, dq1, applied_torque, duty, device_us)`` while active
+(the torque and duty of the packet before the one this state answers: the device measures a
+state before it applies its packet's duty, firmware.ino lines 128-134, so these are the ones it
+applied over the period that ended at the state; ``device_us`` the answer's own timestamp, the
+device's clock at the measurement),
 ``('status', dict)`` every ``stats_period_s``, ``('warn', text)``, ``('info', text)``.
 """
 
@@ -151,6 +155,7 @@ class ExchangeLoop:
         self._command, self._command_ns, self._command_basis = None, None, None
         self._measured_ns = {}  # state number -> monotonic ns of its answer (the last few)
         self._state = None
+        self._sent = (0.0, 0.0)  # (torque, duty fraction) of the last packet sent
         self.estimator = AnswerEstimator(make_observer(settings))
 
     # -- the loop --
@@ -334,6 +339,7 @@ class ExchangeLoop:
 
     def _send_zero(self):
         """Best effort: command zero duty once (the device's own watchdog is the backstop)."""
+        self._sent = (0.0, 0.0)
         if self.client is None:
             return
         try:
@@ -382,6 +388,9 @@ class ExchangeLoop:
             self.loop_delay.record((now_ns - self._measured_ns[self._command_basis]) * 1e-9)
         negative, duty_u16 = protocol.duty_of(duty)
         sent = protocol.Command(protocol.STEP, negative=negative, duty=duty_u16)
+        # A state's effort and duty are the last packet's: the device applied them over the
+        # period that ended at the state (the simulator's convention), this packet's after it.
+        before, self._sent = self._sent, (applied, protocol.fraction_of(negative, duty_u16))
         tic = time.monotonic_ns()
         try:
             answer = self.client.exchange(protocol.pack_step(negative, duty_u16), sent)
@@ -409,7 +418,8 @@ class ExchangeLoop:
             self.published += 1
             self._measured_ns[self.published] = measured_ns
             self._measured_ns.pop(self.published - 64, None)
-            self.send(('state', self.published, time.time_ns()) + state + (applied,))
+            self.send(('state', self.published, time.time_ns()) + state + before
+                      + (answer.timestamp_us,))
 
     def _exchange_failed(self):
         self.send(('warn', f'exchange failed: {self.client.last_error}'))

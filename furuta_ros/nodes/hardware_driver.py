@@ -15,7 +15,13 @@ deadlines at ``rate_hz``: each cycle sends one STEP packet (the torque through t
 a duty) and reads its answer, so the rate is bounded by the link's round trip (``rtt_*`` on
 /diagnostics). This node only passes messages: commands in (each with the time it received
 them), states out as the simulator's are (names, stamps at measurement, q1 = 0 upright, angles
-wrapped, SI units, effort = the torque the duty gives). Nothing this process does (a publish
+wrapped, SI units, effort = the torque the duty over the period that ended at the state gives,
+as the simulator's), and with each state ``~/motor`` (std_msgs/Float64MultiArray, ``data =
+[stamp_s, duty, supply_v, device_s]``: the state's stamp in s, the signed duty fraction over
+that same period, the supply it is a fraction of, and the device's own clock at the measurement
+in s, wrapping at 2^32 us as the firmware's micros() does; ``furuta-ros identify`` fits the motor
+from them, on the device's clock: the stamps are the host's, at the answer's arrival).
+Nothing this process does (a publish
 blocked in the middleware, the interpreter lock) holds the motor's duty: the loop's command
 watchdog sees the commands stop and zeroes the torque. Between the controller and the motor sits
 furuta_ros.hardware.safety.SafetySupervisor: command watchdog, saturation, arm soft limit,
@@ -32,7 +38,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from . import qos
@@ -40,7 +46,7 @@ from .peers import SolePublisher
 from .runtime import command_torque, Parameters, run_node
 from .runtime import ThrottledWarnings
 from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, JOINT_NAMES, sec_nanosec
-from ..core.contract import STATE_TOPIC
+from ..core.contract import MOTOR_FIELDS, MOTOR_TOPIC, STATE_TOPIC
 from ..core.motor import MotorParams
 from ..core.observer import ObserverNoise
 from ..core.params import load_parameters, ParameterError, require_choice, require_float
@@ -100,6 +106,12 @@ class HardwareDriver(LifecycleNode):
         self.state_pub = self.create_lifecycle_publisher(JointState, STATE_TOPIC,
                                                          qos.STATE_PUBLISHER)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos.SIGNALS)
+        self.motor_pub = self.create_lifecycle_publisher(Float64MultiArray, MOTOR_TOPIC,
+                                                         qos.SIGNALS)
+        self._motor = Float64MultiArray()
+        self._motor.layout.dim = [MultiArrayDimension(label=','.join(MOTOR_FIELDS),
+                                                      size=len(MOTOR_FIELDS),
+                                                      stride=len(MOTOR_FIELDS))]
         self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                  qos.COMMAND_PLANT, raw=True)  # read in place
         self.create_service(Trigger, '~/estop', self._on_estop)
@@ -277,7 +289,7 @@ class HardwareDriver(LifecycleNode):
         else:
             self.get_logger().info(message[1])
 
-    def _publish_state(self, number, stamp_ns, q0, q1, dq0, dq1, applied):
+    def _publish_state(self, number, stamp_ns, q0, q1, dq0, dq1, applied, duty, device_us):
         stamp_ns = max(stamp_ns, self._last_stamp_ns + 1)  # strictly newer, whatever the clock
         self._last_stamp_ns = stamp_ns
         msg = self._message
@@ -287,6 +299,9 @@ class HardwareDriver(LifecycleNode):
         msg.effort = [applied, 0.0]
         tic = time.monotonic()
         self.state_pub.publish(msg)
+        self._motor.data = [stamp_ns * 1e-9, duty, self.settings.motor.supply_v,
+                            device_us * 1e-6]
+        self.motor_pub.publish(self._motor)
         self._published = number
         took = time.monotonic() - tic
         if took > 0.005:

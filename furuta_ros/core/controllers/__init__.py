@@ -171,6 +171,10 @@ EXCITATION_SPECS = (
        runtime=False),
     _f('ramp_s', 1.0, 'the amplitude rises linearly over this time, s', high=60.0,
        runtime=False),
+    _f('rest_s', 0.0, 'after each drive_s of excitation, this long of zero torque (the motor '
+       "coasts: the arm's own friction shows apart from the back-EMF), s (0: none)",
+       high=3600.0, runtime=False),
+    _positive('drive_s', 3.0, 'the excitation between rests, s', high=3600.0, runtime=False),
 )
 
 PARAMETER_SPECS = {
@@ -302,7 +306,8 @@ def make_excitation(params, dt_s, max_torque_nm):
     v = _excitation_values(params)
     return ExcitationLaw(dt_s, _signal(v), v['amplitude_nm'], v['arm_limit_rad'],
                          v['swing_limit_rad'], v['arm_kp_nm_per_rad'], v['arm_kd_nms_per_rad'],
-                         v['ramp_s'], max_torque_nm=max_torque_nm)
+                         v['ramp_s'], max_torque_nm=max_torque_nm, rest_s=v['rest_s'],
+                         drive_s=v['drive_s'])
 
 
 def make_dithered(balance, params):
