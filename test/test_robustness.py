@@ -83,3 +83,26 @@ def test_plants_are_drawn_from_an_identifications_confidence_region(tmp_path):
     broken.write_text('{"parameters": {}}')
     with pytest.raises(ValueError, match='not an identification.json'):
         region_plants(str(broken), 10, 0, plant)
+
+
+@pytest.mark.unit
+def test_a_region_fitted_through_the_motor_draws_its_plant_parameters(tmp_path):
+    """identification.json of a hardware bag: the motor's two constants come after the rest."""
+    from furuta_ros.analysis.robustness import region_plants
+    from furuta_ros.core.plant import PlantParams
+    from furuta_ros.core.refine import MOTOR_PARAMETERS, PARAMETERS
+    plant = PlantParams.load('plant_uniform_rods.yaml', 'friction_adams.yaml')
+    path = tmp_path / 'identification.json'
+    identification_json(path, plant)
+    results = json.loads(path.read_text())
+    matrix = np.eye(len(MOTOR_PARAMETERS))
+    matrix[:len(PARAMETERS), :len(PARAMETERS)] = results['correlation']['matrix']
+    matrix[4, 11] = matrix[11, 4] = 0.5  # e and the motor gain: left out of the draw
+    results['correlation'] = {'names': list(MOTOR_PARAMETERS), 'matrix': matrix.tolist()}
+    results['parameters'].update({'motor_gain': {'value': 0.18, 'std': 0.001},
+                                  'back_emf_damping': {'value': 0.27, 'std': 0.001}})
+    path.write_text(json.dumps(results))
+    drawn = region_plants(str(path), 500, 0, plant)
+    k = np.array([p.k for p in drawn])
+    assert np.mean(k, axis=0) == pytest.approx(plant.k, rel=3e-3)
+    assert np.corrcoef(k[:, 1], k[:, 4])[0, 1] == pytest.approx(0.9, abs=0.05)

@@ -69,16 +69,20 @@ def region_plants(path, runs, seed, nominal):
     """Return ``runs`` plants drawn from the confidence region of identification.json."""
     with open(path, encoding='utf-8') as handle:
         results = json.load(handle)
-    names = list(refine.PARAMETERS)
+    names = list(refine.PARAMETERS)  # a fit through the motor has its constants too
     try:
         rows = [results['parameters'][name] for name in names]
-        correlation = np.array(results['correlation']['matrix'], dtype=float)
+        matrix = np.array(results['correlation']['matrix'], dtype=float)
+        fitted = list(results['correlation']['names'])
         stiction = results['fit']['stiction_velocity_radps']
     except (KeyError, TypeError) as error:
         raise ValueError(f'{path}: not an identification.json of furuta-ros identify '
                          f'(no {error})') from None
-    if correlation.shape != (len(names), len(names)):
-        raise ValueError(f'{path}: its correlation is not {len(names)} x {len(names)}')
+    if matrix.shape != (len(fitted), len(fitted)) or not set(names) <= set(fitted):
+        raise ValueError(f'{path}: its correlation is not over {len(fitted)} parameters '
+                         f'including {names}')
+    order = [fitted.index(name) for name in names]
+    correlation = matrix[np.ix_(order, order)]
     return refine.draw_from_region([r['value'] for r in rows], [r['std'] for r in rows],
                                    correlation, runs, nominal, stiction, seed)
 
