@@ -161,6 +161,34 @@ def test_the_qube_launch_records_every_state_and_ends_by_itself(
         assert reader.topics['/effort_controller/commands'][1] == 1501
 
 
+def test_the_launch_runs_an_identified_plant_file(domain_env, commands, tmp_path):
+    """
+    docs/identification.md: ros2 launch ... sim.launch.py params_file:=.../plant_identified.yaml.
+
+    The file is written by identify's own writer, with a friction level of exactly 0 (a
+    plant without pendulum Coulomb friction), for every node of the launch.
+    """
+    from furuta_ros.analysis.identification import write_plant_file
+    from furuta_ros.core.plant import FrictionParams, PlantParams
+    env, _ = domain_env
+    plant = PlantParams.load('plant_uniform_rods.yaml').with_friction(
+        FrictionParams((1e-3, 2e-5), (5e-3, 0.0), (4e-3, 0.0), (0.05, 0.05)))
+    identified = tmp_path / 'plant_identified.yaml'
+    write_plant_file(plant, {'created': 'now', 'bags': ['bags/excite'],
+                             'nominal_files': ['plant_uniform_rods.yaml']}, str(identified))
+    bag = tmp_path / 'identified'
+    launch = commands('ros2', 'launch', 'furuta_ros', 'sim.launch.py', 'mode:=lockstep',
+                      'duration:=1.5', f'params_file:={identified}', 'record:=true',
+                      f'bag:={bag}', env=env, name='launch')
+    code = launch.wait(240.0)
+    log = launch.output()
+    assert code == 0, log[-3000:]
+    assert unclean_lines(log) == [], log[-3000:]
+    assert 'reading identified, friction on' in log, log[-3000:]
+    with BagReader(str(bag)) as reader:
+        assert reader.topics['/joint_states'][1] == 1501
+
+
 def _param(env, node, name, timeout_s=30.0):
     # A graph query can miss a node that is up (discovery: ros2tools README, item 10): retry.
     deadline = time.monotonic() + timeout_s

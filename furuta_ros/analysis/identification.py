@@ -428,23 +428,40 @@ def _motor_results(fit, motor, motor_files, nominal):
 def write_motor_file(motor: dict, results: dict, path: str) -> None:
     """Write the identified motor as a parameter file in the form of config/motor_*.yaml."""
     kt = motor['torque_constant_nm_per_a']['value']
-    lines = [
-        f'# Identified by furuta-ros identify on {results["created"]} from:',
-        *[f'#   {bag}' for bag in results['bags']],
-        '# Kt and R from the fitted gain r Kt / R and back-EMF damping r^2 Kt Ke / R with',
-        "# Ke = Kt (SI units); the scale from e held at the nominal plant's; L keeps the",
-        "# nominal L / R (not fitted); gear ratio and supply are the nominal's ("
-        + ', '.join(motor['nominal_files']) + ').',
-        '/**:',
-        '  ros__parameters:',
-        '    motor:',
-        f'      supply_v: {motor["supply_v"]:.9g}',
-        f'      resistance_ohm: {motor["resistance_ohm"]["value"]:.9g}',
-        f'      gear_ratio: {motor["gear_ratio"]:.9g}',
-        f'      torque_constant_nm_per_a: {kt:.9g}',
-        f'      back_emf_constant_vs_per_rad: {kt:.9g}',
-        f'      inductance_h: {motor["inductance_h"]:.9g}',
-    ]
+    _write_parameter_file(path, results, [
+        'Kt and R from the fitted gain r Kt / R and back-EMF damping r^2 Kt Ke / R with',
+        "Ke = Kt (SI units); the scale from e held at the nominal plant's; L keeps the",
+        "nominal L / R (not fitted); gear ratio and supply are the nominal's ("
+        + ', '.join(motor['nominal_files']) + ').'], {'motor': {
+            'supply_v': motor['supply_v'],
+            'resistance_ohm': motor['resistance_ohm']['value'],
+            'gear_ratio': motor['gear_ratio'],
+            'torque_constant_nm_per_a': kt, 'back_emf_constant_vs_per_rad': kt,
+            'inductance_h': motor['inductance_h']}})
+
+
+def _write_parameter_file(path, results, notes, sections):
+    """
+    Write a ``/**`` parameter file: a header naming the bags and ``notes``, then ``sections``.
+
+    ``sections``: {section: {name: value}}; floats to 9 digits, pairs as [x, y]. A float
+    keeps its point (0.0, 24.0): YAML reads 0 as an integer, which a double parameter refuses.
+    """
+    def text(value):
+        if isinstance(value, (tuple, list)):
+            return '[' + ', '.join(text(v) for v in value) + ']'
+        if isinstance(value, bool):
+            return str(value).lower()
+        if not isinstance(value, float):
+            return str(value)
+        digits = f'{value:.9g}'
+        return digits if any(c in digits for c in '.en') else digits + '.0'
+    lines = [f'# Identified by furuta-ros identify on {results["created"]} from:',
+             *[f'#   {bag}' for bag in results['bags']], *[f'# {note}' for note in notes],
+             '/**:', '  ros__parameters:']
+    for section, values in sections.items():
+        lines.append(f'    {section}:')
+        lines += [f'      {name}: {text(value)}' for name, value in values.items()]
     with open(path, 'w', encoding='utf-8') as handle:
         handle.write('\n'.join(lines) + '\n')
 
@@ -503,35 +520,19 @@ def _plant_dict(plant):
 def write_plant_file(plant: PlantParams, results: dict, path: str) -> None:
     """Write ``plant`` as a parameter file in the form of config/plant_*.yaml."""
     f = plant.friction
-    pair = (lambda values: f'[{values[0]:.9g}, {values[1]:.9g}]')
-    lines = [
-        f'# Identified by furuta-ros identify on {results["created"]} from:',
-        *[f'#   {bag}' for bag in results['bags']],
-        '# Base parameters a, b, c, d, e of eq. (1) and friction: identification.json (with',
-        '# their intervals). The arm mass enters eq. (1) only through I0 and is not',
-        "# identifiable: it is the nominal plant's (" + ', '.join(results['nominal_files'])
-        + ').',
-        "# The stiction speeds are the model's, not identified.",
-        '/**:',
-        '  ros__parameters:',
-        '    plant:',
-        '      reading: identified',
-        f'      arm_mass_kg: {plant.arm_mass_kg:.9g}',
-        f'      arm_length_m: {plant.arm_length_m:.9g}',
-        f'      arm_inertia_kgm2: {plant.arm_inertia_kgm2:.9g}',
-        f'      pendulum_mass_kg: {plant.pendulum_mass_kg:.9g}',
-        f'      pendulum_com_m: {plant.pendulum_com_m:.9g}',
-        f'      pendulum_inertia_kgm2: {plant.pendulum_inertia_kgm2:.9g}',
-        f'      gravity_mps2: {plant.gravity_mps2:.9g}',
-        '    friction:',
-        '      enabled: true',
-        f'      viscous_nms_per_rad: {pair(f.viscous_nms_per_rad)}',
-        f'      coulomb_static_nm: {pair(f.coulomb_static_nm)}',
-        f'      coulomb_dynamic_nm: {pair(f.coulomb_dynamic_nm)}',
-        f'      stiction_velocity_radps: {pair(f.stiction_velocity_radps)}',
-    ]
-    with open(path, 'w', encoding='utf-8') as handle:
-        handle.write('\n'.join(lines) + '\n')
+    _write_parameter_file(path, results, [
+        'Base parameters a, b, c, d, e of eq. (1) and friction: identification.json (with',
+        'their intervals). The arm mass enters eq. (1) only through I0 and is not',
+        "identifiable: it is the nominal plant's (" + ', '.join(results['nominal_files']) + ').',
+        "The stiction speeds are the model's, not identified."], {
+        'plant': {'reading': 'identified',
+                  **{name: float(getattr(plant, name)) for name in (
+                      'arm_mass_kg', 'arm_length_m', 'arm_inertia_kgm2', 'pendulum_mass_kg',
+                      'pendulum_com_m', 'pendulum_inertia_kgm2', 'gravity_mps2')}},
+        'friction': {'enabled': True,
+                     **{name: tuple(float(v) for v in getattr(f, name)) for name in (
+                         'viscous_nms_per_rad', 'coulomb_static_nm', 'coulomb_dynamic_nm',
+                         'stiction_velocity_radps')}}})
 
 
 def _figures(identified, nominal, held_segments, out_dir, replayed):
