@@ -318,19 +318,20 @@ def identify(bags: Sequence[str], out_dir: str, nominal_files: Sequence[str] = (
         held_segments += held
     files, nominal = nominal_plant(records, nominal_files)
     h = fit_segments[0].h_s
-    start, smoothing, _ = refine.choose_start(fit_segments, stiction_velocity_radps=(
-        nominal.friction.stiction_velocity_radps if nominal.friction else (0.05, 0.05)))
-    speeds = model_stiction(nominal, start.estimate, h, stiction)
-    motor = None
+    start = smoothing = motor = None
     if through_motor:
         motor_files = [config_path(f) for f in (motor_files or [MOTOR_FILE])]
         motor = MotorParams.load(*motor_files)
         model, g, beta = motor_model(motor), *motor_constants(motor)
-        fit = refine.refine(fit_segments, _motor_start(nominal) + [g, beta],
-                            stiction_velocity_radps=speeds, bootstrap=bootstrap, seed=seed,
-                            motor=model, fixed=('e',))
+        begin = _motor_start(nominal)
+        speeds = model_stiction(nominal, np.array(begin), h, stiction)
+        fit = refine.refine(fit_segments, begin + [g, beta], stiction_velocity_radps=speeds,
+                            bootstrap=bootstrap, seed=seed, motor=model, fixed=('e',))
         replayed = {'identified': (model, *fit.estimate[11:13]), 'nominal': (model, g, beta)}
     else:
+        start, smoothing, _ = refine.choose_start(fit_segments, stiction_velocity_radps=(
+            nominal.friction.stiction_velocity_radps if nominal.friction else (0.05, 0.05)))
+        speeds = model_stiction(nominal, start.estimate, h, stiction)
         fit = refine.refine(fit_segments, start.estimate, stiction_velocity_radps=speeds,
                             bootstrap=bootstrap, seed=seed)
         replayed = {'identified': None, 'nominal': None}
@@ -500,8 +501,10 @@ def _results(paths, records, fit_segments, held_segments, files, nominal, start,
             fit.as_dict(), nominal.gravity_mps2).items()},
         'correlation': {'names': list(names),
                         'matrix': np.round(fit.correlation, 4).tolist()},
-        'linear_start': {'smoothing_window': smoothing,
-                         'estimate': dict(zip(BASE_PARAMETERS, map(float, start.estimate)))},
+        # Through the motor the fit starts from the nominal plant (_motor_start): None.
+        'linear_start': None if start is None else {
+            'smoothing_window': smoothing,
+            'estimate': dict(zip(BASE_PARAMETERS, map(float, start.estimate)))},
         'fit': {'windows': fit.windows, 'window_s': fit.window_s,
                 'evaluations': fit.iterations, 'rms_rad': list(fit.rms_rad),
                 'stiction_velocity_radps': list(fit.stiction_velocity_radps)},
@@ -579,12 +582,13 @@ def _write_report(results, figure_files, path):
         lines.append(f'| {name} | {row["value"]:.6g} | {row["std"]:.3g} | '
                      f'{row["jacobian_std"]:.3g} | {row["bootstrap_std"]:.3g} | '
                      f'[{low:.6g}, {high:.6g}] |')
-    fit = results['fit']
+    fit, linear = results['fit'], results['linear_start']
+    begun = ('the nominal plant and motor' if linear is None else
+             f'the linear start, smoothing window {linear["smoothing_window"]} samples')
     lines += ['', f'Output error over {fit["windows"]} windows of {fit["window_s"]:g} s '
                   f'({fit["evaluations"]} evaluations); RMS angle residual '
                   f'{fit["rms_rad"][0]:.3g} rad (arm), {fit["rms_rad"][1]:.3g} rad '
-                  f'(pendulum). Linear start: smoothing window '
-                  f'{results["linear_start"]["smoothing_window"]} samples. Model stiction '
+                  f'(pendulum). Started from {begun}. Model stiction '
                   f'speeds (not identified): {fit["stiction_velocity_radps"]} rad/s.', '',
               '## Physical parameters', '',
               '| parameter | value |', '|---|---|']
