@@ -477,6 +477,42 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
     assert '[hardware_driver]: done:' in log
 
 
+def test_the_robots_excitation_launch_records_a_bag_that_identify_takes(
+        domain_env, commands, tmp_path):
+    """
+    Record as docs/identification.md says on the robot, fake_device for the robot.
+
+    ``ros2 launch furuta_ros hardware.launch.py params_file:=$(ros2 pkg prefix
+    furuta_ros)/share/furuta_ros/config/excitation_armandpl.yaml record:=true bag:=...``, a
+    while, Ctrl-C; then ``furuta-ros identify`` on the bag. The bag holds the driver's motor
+    topic for every state, with the rests' zero duty, and identify fits through the motor.
+    """
+    from furuta_ros.analysis.identification import read_record
+    from furuta_ros.cli import main as cli_main
+    from furuta_ros.core.motor import MotorParams
+    env, _ = domain_env
+    prefix = ros2(env, 'pkg', 'prefix', 'furuta_ros').stdout.strip()
+    excitation = os.path.join(prefix, 'share', 'furuta_ros', 'config',
+                              'excitation_armandpl.yaml')
+    assert os.path.isfile(excitation), prefix
+    bag = tmp_path / 'robot_excite'
+    launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
+                      f'port:={tmp_path / "ttyFURUTA"}', f'params_file:={excitation}',
+                      'record:=true', f'bag:={bag}', env=env, name='launch')
+    _wait_for_node(env, '/hardware_driver')
+    time.sleep(14.0)
+    log = _ctrl_c_ends_cleanly(launch)
+    assert '[hardware_driver]: done:' in log and '(excitation) at' in log, log[-3000:]
+    record = read_record(str(bag))
+    assert record.volts is not None and len(record.volts) == len(record.t_s) > 8000
+    assert np.mean(record.volts == 0.0) > 0.1  # the rests: 1 s in 4 of zero duty
+    out = tmp_path / 'identification'
+    assert cli_main(['identify', str(bag), '--out', str(out), '--bootstrap', '0',
+                     '--no-figures']) == 0
+    identified = MotorParams.load(str(out / 'motor_identified.yaml'))
+    assert 0.0 < identified.resistance_ohm < 1e3 and identified.gear_ratio == 6.25
+
+
 def test_hardware_launch_swings_the_fake_robot_up_from_hanging(domain_env, commands, tmp_path):
     """
     hardware.launch.py fake:=true swing_up:=true: the robot emulated as it starts, hanging.
