@@ -1,17 +1,19 @@
 # Excitation of the Armandpl/furuta robot for system identification (docs/identification.md):
 # load after config/hardware_driver.yaml (hardware.launch.py params_file:=...), with the
-# pendulum hanging still. The multisine of 0.04 N m swings upstream's pendulum far enough to
-# show b (0.02 leaves it 11 % off in bench/bench_identify.py; the paper's arm needs 50 times
-# more: config/plant_armandpl.yaml).
+# pendulum hanging still. A multisine of 0.08 N m over 0.5-4 Hz, about the pendulum's 1.7 Hz,
+# swings upstream's pendulum about 1 rad and its arm about 1.6 rad (the emulated robot through
+# fake_device and hardware_driver): the swing shows b, which enters the arm's inertia as
+# b sin^2 q1 (0.04 N m over 0.2-5 Hz swung it 0.3 rad, and the fit through the motor left the
+# arm's inertia 5 % off and the motor 25 %).
 controller:
   ros__parameters:
     mode: excitation
-    max_torque_nm: 0.1
+    max_torque_nm: 0.15
     excitation:
       signal: multisine
-      amplitude_nm: 0.04
-      f_min_hz: 0.2
-      f_max_hz: 5.0
+      amplitude_nm: 0.08
+      f_min_hz: 0.5
+      f_max_hz: 4.0
       period_s: 10.0
       arm_limit_rad: 3.141592653589793   # half a turn each way, inside the driver's soft limit
       swing_limit_rad: 2.5

@@ -205,6 +205,12 @@ def test_every_plant_of_config_comes_back_through_the_robots_encoders(files):
         assert fit.estimate[5:9] == pytest.approx(truth(plant)[5:], rel=0.1, abs=1e-5)
 
 
+# A stiction speed RK4 at 1 ms resolves on the robot's coasting arm (analysis.identification.
+# model_stiction gives 0.12-0.15 rad/s for it): at 0.05 the fit's rests ring, and g and beta
+# came out 2.6 % low (std 0.9 %), at 0.15 1.1 % low.
+MOTOR_FIT_STICTION = (0.15, 0.15)
+
+
 def drive_by_volts(plant, motor, law, seconds, substep_s=5e-4):
     """
     Run the robot as fake_device does, driven by a driver's duty; return what a bag holds.
@@ -242,9 +248,12 @@ def test_the_fit_through_the_motor_recovers_the_plant_and_the_motor():
 
     Upstream's robot drawn +-10 %, its motor not the nominal (R +10 %, Kt = Ke -7 %, the
     winding's 30 ms); an excitation with rests (the motor coasts 1 s in 4). e is held at the
-    truth (the pendulum weighed): the rest is fixed only up to that scale.
+    truth (the pendulum weighed): the rest is fixed only up to that scale. The Coulomb law is
+    the model's, smoothed over MOTOR_FIT_STICTION; the bias of a sharper one is the
+    emulated robot's test's (test_ros2_cli).
     """
     from dataclasses import replace
+    from furuta_ros.analysis.identification import STATIC_TIED
     from furuta_ros.core import refine
     from furuta_ros.core.batch import draw_plants
     from furuta_ros.core.excitation import ExcitationLaw, Signal
@@ -253,7 +262,7 @@ def test_the_fit_through_the_motor_recovers_the_plant_and_the_motor():
     nominal = PlantParams.load('plant_armandpl.yaml')
     plant = replace(draw_plants(nominal.without_friction(), 1, seed=3, spread=0.1)[0],
                     friction=FrictionParams((3e-4, 2e-4), (8e-3, 0.0), (8e-3, 0.0),
-                                            (0.05, 0.05)))
+                                            MOTOR_FIT_STICTION))
     motor = MotorParams.load('motor_armandpl.yaml')
     robot = replace(motor, resistance_ohm=8.8, torque_constant_nm_per_a=0.235 * 0.93,
                     back_emf_constant_vs_per_rad=0.235 * 0.93, inductance_h=0.264)
@@ -269,9 +278,10 @@ def test_the_fit_through_the_motor_recovers_the_plant_and_the_motor():
     damping = gain * motor.gear_ratio * motor.back_emf_constant_vs_per_rad
     start = list(nominal.k[:4]) + [plant.k[4], 1e-3, 5e-3, 1e-4, 1e-4, 5e-3, 1e-4, gain,
                                    damping]
-    fit = refine.refine(segments, start, stiction_velocity_radps=(0.05, 0.05), bootstrap=0,
-                        motor=refine.MotorModel(robot.electrical_time_constant_s),
-                        fixed=('e',))
+    fit = refine.refine(segments, start, stiction_velocity_radps=MOTOR_FIT_STICTION,
+                        bootstrap=0,
+                        motor=refine.MotorModel(motor.electrical_time_constant_s, 0.264),
+                        fixed=('e',), tied=STATIC_TIED)
     assert fit.names == refine.MOTOR_PARAMETERS and fit.std[4] == 0.0
     assert fit.estimate[:5] == pytest.approx(plant.k, rel=0.02)
     assert fit.estimate[[5, 6, 7]] == pytest.approx([3e-4, 8e-3, 2e-4], rel=0.1)

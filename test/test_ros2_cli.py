@@ -8,6 +8,7 @@ tree, on a ROS domain leased for the test with discovery on localhost. These tes
 say why, only where neither a ROS 2 install nor the ros2tools bundle is there (ros2_tools.py).
 """
 
+import json
 import math
 import os
 import signal
@@ -16,6 +17,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from furuta_ros.bag.reader import BagReader
 from furuta_ros.core.controllers import load_controller
+from furuta_ros.core.motor import MotorParams
 from furuta_ros.core.plant import PlantParams
 from furuta_ros.core.simulate import Pulse, Scenario, simulate
 import numpy as np
@@ -477,40 +479,105 @@ def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_en
     assert '[hardware_driver]: done:' in log
 
 
-def test_the_robots_excitation_launch_records_a_bag_that_identify_takes(
+# Another builder's copy of upstream's robot, which no node but the emulator is told of: its
+# masses, lengths and inertias 5-9 % off config/plant_armandpl.yaml, its motor's resistance
+# 10 % and Kt = Ke 7 % off config/motor_armandpl.yaml (the winding's L as upstream's).
+DRAWN_ROBOT = {
+    'plant': {'arm_mass_kg': 0.0533 * 1.07, 'arm_length_m': 0.06399309 * 0.95,
+              'arm_inertia_kgm2': 6.532683e-5 * 1.09, 'pendulum_mass_kg': 0.03149835 * 0.93,
+              'pendulum_com_m': 0.08313951 * 1.05, 'pendulum_inertia_kgm2': 1.808875e-6 * 1.08},
+    'motor': {'resistance_ohm': 8.0 * 1.10, 'torque_constant_nm_per_a': 0.235 * 0.93,
+              'back_emf_constant_vs_per_rad': 0.235 * 0.93},
+}
+# upstream's friction (config/plant_armandpl.yaml), which the emulator applies
+ROBOT_FRICTION = {'viscous_arm': 3e-4, 'coulomb_arm': 8e-3, 'viscous_pendulum': 2e-4}
+ROBOT_EXCITATION_S = 35.0
+
+
+def _section(node, groups):
+    lines = [f'{node}:', '  ros__parameters:']
+    for group, values in groups.items():
+        lines.append(f'    {group}:')
+        lines += [f'      {name}: {value!r}' for name, value in values.items()]
+    return '\n'.join(lines) + '\n'
+
+
+def _robot_truth(robot_file):
+    """Return DRAWN_ROBOT's identifiable parameters by MOTOR_PARAMETERS name."""
+    from furuta_ros.core.refine import BASE_PARAMETERS
+    plant = PlantParams.load('plant_armandpl.yaml', robot_file, node_name='fake_device')
+    motor = DRAWN_ROBOT['motor']
+    gain = 6.25 * motor['torque_constant_nm_per_a'] / motor['resistance_ohm']
+    return {**dict(zip(BASE_PARAMETERS, plant.k)), **ROBOT_FRICTION, 'motor_gain': gain,
+            'back_emf_damping': 6.25 * gain * motor['back_emf_constant_vs_per_rad']}
+
+
+def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
         domain_env, commands, tmp_path):
     """
-    Record as docs/identification.md says on the robot, fake_device for the robot.
+    Record as docs/identification.md says on the robot, fake_device for the robot; identify.
 
-    ``ros2 launch furuta_ros hardware.launch.py params_file:=$(ros2 pkg prefix
-    furuta_ros)/share/furuta_ros/config/excitation_armandpl.yaml record:=true bag:=...``, a
-    while, Ctrl-C; then ``furuta-ros identify`` on the bag. The bag holds the driver's motor
-    topic for every state, with the rests' zero duty, and identify fits through the motor.
+    ``ros2 launch furuta_ros hardware.launch.py fake:=true params_file:=... record:=true``,
+    35 s, Ctrl-C: the parameter file is the installed ``config/excitation_armandpl.yaml``
+    with a fake_device section that makes the emulated robot DRAWN_ROBOT, so the driver and
+    the controller know only the nominal robot and motor. Then ``furuta-ros identify`` on the
+    bag, through the motor, with the pendulum weighed (``--nominal`` with its mass and centre
+    of mass: they set e = m1 g l1, the scale volts leave open).
+
+    The tolerances are the record's, measured on four bags (docs/identification.md,
+    "Limits"): b, c, d within 1 %, Kt within 0.1 % (the scale does not enter it), the
+    pendulum's viscous friction within 3 %, R 4-6 % high, the arm's Coulomb level 1-7 %
+    high, and a 1.5-14 % low. The model's Coulomb law is smoothed over 0.12-0.15 rad/s for
+    RK4 at 1 ms (analysis.identification.model_stiction), the emulator's is upstream's
+    0.01 rad/s, and the arm, driven through a back-EMF damping 700 times its viscous
+    friction and read by a 400-count encoder, shows its inertia only in transients, where
+    that law acts. So: 2 % for b, c, d and Kt, 10 % for R and the pendulum's viscous
+    friction, 15 % for the arm's Coulomb level, 20 % for a. The arm's viscous friction (3e-4
+    N m s/rad, 4 % of its Coulomb level at 2 rad/s when coasting) this record does not
+    determine: not checked.
     """
     from furuta_ros.analysis.identification import read_record
     from furuta_ros.cli import main as cli_main
-    from furuta_ros.core.motor import MotorParams
     env, _ = domain_env
     prefix = ros2(env, 'pkg', 'prefix', 'furuta_ros').stdout.strip()
     excitation = os.path.join(prefix, 'share', 'furuta_ros', 'config',
                               'excitation_armandpl.yaml')
     assert os.path.isfile(excitation), prefix
+    robot = tmp_path / 'excitation_on_the_drawn_robot.yaml'
+    with open(excitation, encoding='utf-8') as handle:
+        robot.write_text(handle.read() + _section('fake_device', DRAWN_ROBOT))
+    weighed = tmp_path / 'weighed.yaml'
+    weighed.write_text(_section('/**', {'plant': {
+        name: DRAWN_ROBOT['plant'][name] for name in ('pendulum_mass_kg', 'pendulum_com_m')}}))
     bag = tmp_path / 'robot_excite'
     launch = commands('ros2', 'launch', 'furuta_ros', 'hardware.launch.py', 'fake:=true',
-                      f'port:={tmp_path / "ttyFURUTA"}', f'params_file:={excitation}',
+                      f'port:={tmp_path / "ttyFURUTA"}', f'params_file:={robot}',
                       'record:=true', f'bag:={bag}', env=env, name='launch')
     _wait_for_node(env, '/hardware_driver')
-    time.sleep(14.0)
+    time.sleep(ROBOT_EXCITATION_S)
     log = _ctrl_c_ends_cleanly(launch)
     assert '[hardware_driver]: done:' in log and '(excitation) at' in log, log[-3000:]
     record = read_record(str(bag))
-    assert record.volts is not None and len(record.volts) == len(record.t_s) > 8000
+    assert record.volts is not None and len(record.volts) == len(record.t_s) > 25000
     assert np.mean(record.volts == 0.0) > 0.1  # the rests: 1 s in 4 of zero duty
+    swing = np.max(np.abs(np.remainder(record.q[:, 1], 2.0 * math.pi) - math.pi))
+    assert swing > 0.7, swing  # far enough to show b (b sin^2 q1 in the arm's inertia)
     out = tmp_path / 'identification'
     assert cli_main(['identify', str(bag), '--out', str(out), '--bootstrap', '0',
-                     '--no-figures']) == 0
-    identified = MotorParams.load(str(out / 'motor_identified.yaml'))
-    assert 0.0 < identified.resistance_ohm < 1e3 and identified.gear_ratio == 6.25
+                     '--no-figures', '--nominal', 'plant_armandpl.yaml', str(weighed)]) == 0
+    results = json.loads((out / 'identification.json').read_text())
+    truth, estimates = _robot_truth(str(robot)), results['parameters']
+    errors = {name: estimates[name]['value'] / value - 1.0 for name, value in truth.items()}
+    motor, identified = DRAWN_ROBOT['motor'], results['motor']
+    errors['Kt'] = (identified['torque_constant_nm_per_a']['value']
+                    / motor['torque_constant_nm_per_a'] - 1.0)
+    errors['R'] = identified['resistance_ohm']['value'] / motor['resistance_ohm'] - 1.0
+    print({name: f'{100 * error:+.2f} %' for name, error in errors.items()})
+    tolerances = {'a': 0.20, 'b': 0.02, 'c': 0.02, 'd': 0.02, 'Kt': 0.02, 'R': 0.10,
+                  'viscous_pendulum': 0.10, 'coulomb_arm': 0.15}
+    assert all(abs(errors[name]) < limit for name, limit in tolerances.items()), errors
+    assert results['validation']['verdict'] == 'better than nominal', results['validation']
+    assert MotorParams.load(str(out / 'motor_identified.yaml')).gear_ratio == 6.25
 
 
 def test_hardware_launch_swings_the_fake_robot_up_from_hanging(domain_env, commands, tmp_path):

@@ -64,6 +64,11 @@ DEVICE_CLOCK_WRAP_S = 2 ** 32 * 1e-6
 MOTOR_START_FLOOR = 1e-3
 # The motor a driver's record is fitted through unless --motor names another.
 MOTOR_FILE = 'motor_armandpl.yaml'
+# Through the motor each joint's static Coulomb level is its dynamic one: a static level above
+# the dynamic one falls off with speed, a negative damping that the winding's lag turns into a
+# growing 34 Hz oscillation of the model's arm (docs/identification.md), where the fit then
+# stalls. Upstream's robot model has none (furuta/robot.py line 119 lists f_s, unused).
+STATIC_TIED = {'static_arm': 'coulomb_arm', 'static_pendulum': 'coulomb_pendulum'}
 # Two-sided 95 % interval of a normal estimate.
 Z95 = 1.959964
 
@@ -224,7 +229,9 @@ def nominal_plant(records: Sequence[Record], files: Sequence[str] = ()) -> tuple
         custom = records[0].custom
         reading = custom.get('reading')
         files = [f'plant_{reading}.yaml'] if reading else [DEFAULT_PLANT_FILE]
-        if custom.get('mode') == 'hardware':
+        # The driver's motor topic marks a robot's bag whoever recorded it (``ros2 run
+        # furuta_ros recorder`` beside hardware.launch.py writes no mode).
+        if custom.get('mode') == 'hardware' or records[0].volts is not None:
             files = ['plant_armandpl.yaml']
         if custom.get('friction') == 'true':
             files.append('friction_adams.yaml')
@@ -264,8 +271,8 @@ def motor_constants(motor: MotorParams) -> tuple:
 
 
 def motor_model(motor: MotorParams) -> refine.MotorModel:
-    """Return the fit's model of ``motor``: its winding's L / R."""
-    return refine.MotorModel(motor.electrical_time_constant_s)
+    """Return the fit's model of ``motor``: its winding's L, with L / R at the fitted R."""
+    return refine.MotorModel(motor.electrical_time_constant_s, motor.inductance_h)
 
 
 def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S,
@@ -326,7 +333,8 @@ def identify(bags: Sequence[str], out_dir: str, nominal_files: Sequence[str] = (
         begin = _motor_start(nominal)
         speeds = model_stiction(nominal, np.array(begin), h, stiction)
         fit = refine.refine(fit_segments, begin + [g, beta], stiction_velocity_radps=speeds,
-                            bootstrap=bootstrap, seed=seed, motor=model, fixed=('e',))
+                            bootstrap=bootstrap, seed=seed, motor=model, fixed=('e',),
+                            tied=STATIC_TIED)
         replayed = {'identified': (model, *fit.estimate[11:13]), 'nominal': (model, g, beta)}
     else:
         start, smoothing, _ = refine.choose_start(fit_segments, stiction_velocity_radps=(
@@ -389,9 +397,9 @@ def _motor_results(fit, motor, motor_files, nominal):
     """
     Return the motor's identified constants: g, beta with their std, and Kt, R, L.
 
-    With Ke = Kt (SI units), ``beta / g = r Kt`` and ``R = beta / g^2``; the winding's L / R
-    is the motor file's (held, not fitted). Their std by the delta method from g and beta's
-    covariance.
+    With Ke = Kt (SI units), ``beta / g = r Kt`` and ``R = beta / g^2``; the winding's L is
+    the motor file's (held, not fitted: the model's L / R follows the fitted R). Their std by
+    the delta method from g and beta's covariance.
     """
     names = list(fit.names)
     i, j = names.index('motor_gain'), names.index('back_emf_damping')
@@ -407,13 +415,12 @@ def _motor_results(fit, motor, motor_files, nominal):
 
     def std(grad):
         return float(np.sqrt(max(grad @ cov @ grad, 0.0)))
-    tau_e = motor.electrical_time_constant_s
     return {
         'gain_nm_per_v': {'value': g, 'std': float(np.sqrt(cov[0, 0]))},
         'back_emf_damping_nms_per_rad': {'value': beta, 'std': float(np.sqrt(cov[1, 1]))},
         'torque_constant_nm_per_a': {'value': kt, 'std': std(grad_kt)},
         'resistance_ohm': {'value': resistance, 'std': std(grad_r)},
-        'inductance_h': tau_e * resistance,
+        'inductance_h': motor.inductance_h,
         'gear_ratio': r, 'supply_v': motor.supply_v,
         'nominal_files': [os.path.basename(f) for f in motor_files],
         'nominal': {'gain_nm_per_v': motor_constants(motor)[0],

@@ -46,6 +46,12 @@ RESIDUAL_STRIDE = 5
 EARLY_EVALUATIONS = 10
 # The residual of a window whose simulation diverged (in units of the joint's scale).
 DIVERGED = 1e6
+# least_squares runs of each fit at most: a run that ends with its trust region shrunk to
+# nothing (xtol) while the cost still falls starts again from where it stopped.
+RUNS = 3
+# The unit of a fit coordinate that starts at 0 (or near): this share of the largest inertia
+# coordinate for an inertia, of e for a friction level.
+UNIT_FLOOR = 1e-3
 
 
 @dataclass(frozen=True)
@@ -105,11 +111,21 @@ class MotorModel:
     Zero volts coast: the robot's bridge leaves the motor open, no current and no back-EMF
     (core.motor.Winding). The back-EMF is the one of the simulated speed: a driver adds it at
     its own estimate of the speed, and with beta hundreds of times the arm's friction a lag
-    of that estimate would pass for inertia. ``tau_e`` is given (the motor file's L / R); g
-    and beta are fitted (MOTOR_PARAMETERS).
+    of that estimate would pass for inertia. g and beta are fitted (MOTOR_PARAMETERS);
+    ``tau_e`` is ``time_constant_s`` or, with ``inductance_h``, L / R of the fitted R =
+    beta / g^2 (Ke = Kt): a winding's L is the motor file's (an LCR meter's), and its R is
+    the one the fit finds, warm or cold.
     """
 
     time_constant_s: float = 0.0
+    inductance_h: float = 0.0
+
+    def time_constants(self, gain, damping):
+        """Return tau_e at the motor's gain and back-EMF damping (arrays over runs)."""
+        if self.inductance_h > 0.0:
+            with np.errstate(all='ignore'):
+                return self.inductance_h * gain * gain / np.maximum(damping, 1e-300)
+        return self.time_constant_s
 
     @property
     def states(self) -> int:
@@ -270,6 +286,7 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
     dq = np.empty((steps + 1, 2, runs)) if rates else None
     dt = np.broadcast_to(np.asarray(dt_s, dtype=float), tau0.shape)
     substeps = motor_substeps(theta, float(np.max(dt)), motor) if motor is not None else 1
+    time_constants = motor.time_constants(theta[11], theta[12]) if motor is not None else None
     x = tuple(x0)
     for k in range(steps + 1):
         q[k] = x[0], x[1]
@@ -282,7 +299,7 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
             continue
         for _ in range(substeps):
             x = motor_step(plants, x, volts[k], tau1[k], dt[k] / substeps, theta[11],
-                           theta[12], motor.time_constant_s)
+                           theta[12], time_constants)
     return (q, dq) if rates else q
 
 
@@ -302,17 +319,17 @@ def motor_substeps(theta: np.ndarray, h_s: float, motor: MotorModel) -> int:
     return int(min(max(np.ceil(h_s * rate), 1), 64)) if np.isfinite(rate) else 64
 
 
-def motor_step(plants, x: tuple, volts, tau1, h_s, gain, damping, time_constant_s: float):
+def motor_step(plants, x: tuple, volts, tau1, h_s, gain, damping, time_constant_s):
     """
     Advance ``x`` by ``h_s`` under held volts through the motor (MotorModel), one RK4 step.
 
-    ``x``: (q0, q1, dq0, dq1), and the winding's torque when ``time_constant_s`` > 0; arrays
-    over runs. Returns the new state in the same form.
+    ``x``: (q0, q1, dq0, dq1), and the winding's torque when ``time_constant_s`` (one, or
+    one per run) > 0; arrays over runs. Returns the new state in the same form.
     """
     driven = volts != 0.0
     drive = np.where(driven, gain * volts, 0.0)
     damping = np.where(driven, damping, 0.0)
-    winding = time_constant_s > 0.0
+    winding = bool(np.all(np.asarray(time_constant_s) > 0.0))
     k, friction = plants.k, plants.friction
 
     def slope(q1, v0, v1, m):
@@ -399,10 +416,12 @@ class _Problem:
     The states move by that step for the next call, so that at convergence the projection is
     exact. least_squares then fits the free parameters, not 4 or 5 more per window.
 
-    ``template``: all fit coordinates; ``free``: the indices fitted, the rest stay.
+    ``template``: all fit coordinates; ``free``: the indices fitted, the rest stay or, for
+    ``ties`` (target, source), follow their source.
     """
 
-    def __init__(self, windows, scale_rad, stiction, template, free):
+    def __init__(self, windows, scale_rad, stiction, template, free, ties=()):
+        self.ties = tuple(ties)
         self.w = windows
         self.x0 = windows.x0.copy()
         self.stiction = tuple(stiction)
@@ -422,7 +441,20 @@ class _Problem:
         """Return all coordinates with the free ones ``p_free``."""
         p = self.template.copy()
         p[self.free] = p_free
+        return self._tie(p)
+
+    def _tie(self, p):
+        for target, source in self.ties:
+            p[target] = p[source]
         return p
+
+    def spread(self) -> np.ndarray:
+        """Return d(all coordinates) / d(free ones): 0 rows for fixed, a tie its source's."""
+        spread = np.zeros((len(self.template), len(self.free)))
+        spread[self.free, np.arange(len(self.free))] = 1.0
+        for target, source in self.ties:
+            spread[target] = spread[source]
+        return spread
 
     def residual(self, p):
         """Return the projected residual at ``p``; its Jacobian is computed on the way."""
@@ -478,6 +510,7 @@ class _Problem:
         coordinates = np.repeat(full[:, None], variants, axis=1)
         for i, index in enumerate(self.free):
             coordinates[index, 1 + i] += steps_p[i]
+        self._tie(coordinates)
         states = np.repeat(x0[:, None, :], variants, axis=1)  # (nx, variants, n)
         for i in range(nx):
             states[i, 1 + nf + i] += steps_x[i]
@@ -526,7 +559,7 @@ def refine(segments: Sequence[Segment], start: np.ndarray,
            window_s: Sequence[float] = (0.1, 0.25, 0.5),
            stiction_velocity_radps: Sequence[float] = (0.05, 0.05), bootstrap: int = 200,
            seed: int = 0, max_iterations: int = 25, motor: Optional[MotorModel] = None,
-           fixed: Sequence[str] = ()) -> OutputErrorFit:
+           fixed: Sequence[str] = (), tied: Optional[dict] = None) -> OutputErrorFit:
     """
     Refine ``start`` (the 9 base parameters, or all PARAMETERS) by output error in windows.
 
@@ -540,17 +573,20 @@ def refine(segments: Sequence[Segment], start: np.ndarray,
     :param fixed: names of parameters held at their start: volts and motion alone fix the
         parameters only up to a common scale (every torque times s moves nothing), so a
         motor fit needs one, such as ``e`` (m1 g l1, weighed and measured).
+    :param tied: {target: source} names: the target follows its source (a static Coulomb
+        level equal to the dynamic one).
     """
-    from scipy.optimize import least_squares
     names = MOTOR_PARAMETERS if motor is not None else PARAMETERS
     estimate = np.asarray(start, dtype=float)
     extra = len(names) - COUNT  # a motor's start ends with its two
     if len(estimate) not in (len(BASE_PARAMETERS) + extra, len(names)):
         raise ValueError(f'start has {len(estimate)} values; {names} need {len(names)}')
-    unknown = set(fixed) - set(names)
+    tied = dict(tied or {})
+    unknown = (set(fixed) | set(tied) | set(tied.values())) - set(names)
     if unknown:
-        raise ValueError(f'cannot fix {sorted(unknown)}: not among {names}')
-    free = [i for i, name in enumerate(names) if name not in fixed]
+        raise ValueError(f'cannot fix or tie {sorted(unknown)}: not among {names}')
+    ties = [(names.index(target), names.index(source)) for target, source in tied.items()]
+    free = [i for i, name in enumerate(names) if name not in fixed and name not in tied]
     evaluations = 0
     for length in window_s:
         windows = cut_windows(segments, length, motor=motor)
@@ -561,7 +597,7 @@ def refine(segments: Sequence[Segment], start: np.ndarray,
         if motor is not None:
             windows = windows.with_motor_start(p0[11], p0[12])
         problem = _Problem(windows, _joint_scales(windows, p0, stiction_velocity_radps),
-                           stiction_velocity_radps, p0, free)
+                           stiction_velocity_radps, p0, free, ties)
         lower = np.zeros(len(names))
         lower[[1, 4]] = 1e-12  # b and e divide
         if motor is not None:
@@ -570,15 +606,47 @@ def refine(segments: Sequence[Segment], start: np.ndarray,
         last = length == window_s[-1]
         # The earlier fits only bring the estimate near: loose tolerances, few evaluations.
         tolerance = 1e-8 if last else 1e-4
-        result = least_squares(problem.residual, np.maximum(p0[free], lower), jac=problem.jac,
-                               bounds=(lower, np.inf), x_scale='jac',
-                               max_nfev=max_iterations if last else EARLY_EVALUATIONS,
-                               xtol=tolerance, ftol=tolerance)
-        evaluations += result.nfev
-        estimate = base_from_coordinates(problem.full(result.x))
-    jac_p, jac_x, residual = problem.settle(result.x)
-    return _statistics(problem, result.x, jac_p, jac_x, residual, window_s[-1], evaluations,
+        p_free, runs = _minimise(problem, np.maximum(p0[free], lower), lower,
+                                 max_iterations if last else EARLY_EVALUATIONS, tolerance)
+        evaluations += runs
+        estimate = base_from_coordinates(problem.full(p_free))
+    jac_p, jac_x, residual = problem.settle(p_free)
+    return _statistics(problem, p_free, jac_p, jac_x, residual, window_s[-1], evaluations,
                        bootstrap, seed, names, tuple(fixed))
+
+
+def _units(p):
+    """Return each fit coordinate's unit: its start, or a floor for one that starts at 0."""
+    floor = np.full(len(p), UNIT_FLOOR * abs(p[4]))
+    floor[:4] = UNIT_FLOOR * np.max(np.abs(p[:4]))
+    floor[COUNT:] = 0.0  # the motor's two start from its file
+    return np.maximum(np.abs(p), np.maximum(floor, 1e-300))
+
+
+def _minimise(problem, x, lower, evaluations, tolerance):
+    """
+    Return (the free coordinates least_squares ends at, its evaluations) from ``x``.
+
+    In units of each coordinate's start: xtol compares a step with the whole vector, so in
+    raw units an inertia's (1e-4 kg m^2) change of 10 % passed for converged beside a
+    motor's 0.27 N m s/rad. The windows' states follow the best parameters, so the cost
+    least_squares sees moves between its calls, and a step the moved states refuse shrinks
+    its trust region: a run ended so (xtol) while the cost fell is run again from its end.
+    """
+    from scipy.optimize import least_squares
+    unit = _units(problem.full(x))[problem.free]
+    u, cost, used = x / unit, np.inf, 0
+    for _ in range(RUNS):
+        result = least_squares(lambda v: problem.residual(v * unit), u,
+                               jac=lambda v: problem.jac(v * unit) * unit,
+                               bounds=(lower / unit, np.inf), x_scale=1.0,
+                               max_nfev=evaluations, xtol=tolerance, ftol=tolerance)
+        used += result.nfev
+        fell = result.cost < cost * (1.0 - tolerance)
+        u, cost = result.x, min(cost, result.cost)
+        if result.status != 3 or not fell:
+            break
+    return u * unit, used
 
 
 def _joint_scales(windows, p, stiction_velocity_radps):
@@ -630,7 +698,7 @@ def _statistics(problem, p_free, jac_p, jac_x, residual, window_s, iterations, b
     sigma2 = float(residual @ residual) / dof
     normal, gradient = _window_blocks(jac_p, jac_x, residual, n)
     p = problem.full(p_free)
-    mapping = _map_jacobian(p)[:, problem.free]  # a fixed coordinate has no spread
+    mapping = _map_jacobian(p) @ problem.spread()  # a fixed coordinate has no spread
     covariance = mapping @ (sigma2 * np.linalg.pinv(normal.sum(axis=0))) @ mapping.T
     boot_std = np.zeros(len(p))
     if bootstrap > 1:
