@@ -3,8 +3,8 @@
 # pendulum hanging still. A multisine of 0.08 N m over 0.5-4 Hz, about the pendulum's 1.7 Hz,
 # swings upstream's pendulum about 1 rad and its arm about 1.6 rad (the emulated robot through
 # fake_device and hardware_driver): the swing shows b, which enters the arm's inertia as
-# b sin^2 q1 (0.04 N m over 0.2-5 Hz swung it 0.3 rad, and the fit through the motor left the
-# arm's inertia 5 % off and the motor 25 %).
+# b sin^2 q1 (0.04 N m over 0.2-5 Hz swung it 0.3 rad, and the fit through the motor left a
+# 5 % and b 2.7 % low, the motor 20 % off and the arm's Coulomb level 62 % high).
 controller:
   ros__parameters:
     mode: excitation

@@ -524,7 +524,7 @@ def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
     bag, through the motor, with the pendulum weighed (``--nominal`` with its mass and centre
     of mass: they set e = m1 g l1, the scale volts leave open).
 
-    The tolerances are the record's, measured on four bags (docs/identification.md,
+    The tolerances are the record's, measured by four fits of three bags (docs/identification.md,
     "Limits"): b, c, d within 1 %, Kt within 0.1 % (the scale does not enter it), the
     pendulum's viscous friction within 3 %, R 4-6 % high, the arm's Coulomb level 1-7 %
     high, and a 1.5-14 % low. The model's Coulomb law is smoothed over 0.12-0.15 rad/s for
