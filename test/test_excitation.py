@@ -127,6 +127,28 @@ def test_rests_give_exactly_zero_torque_centring_included():
         ExcitationLaw(1e-3, Signal('multisine'), 0.5, rest_s=-1.0)
 
 
+def test_steps_add_a_prbs_of_their_bits_to_the_signal_and_rest_with_it():
+    """excitation.steps_nm: the robot's PRBS of 20 ms bits on the multisine, off in rests."""
+    law = make_excitation({'excitation.signal': 'multisine', 'excitation.amplitude_nm': 0.08,
+                           'excitation.ramp_s': 0.0, 'excitation.rest_s': 1.0,
+                           'excitation.drive_s': 3.0, 'excitation.steps_nm': 0.1,
+                           'excitation.steps_bit_s': 0.02}, 1e-3, 1.0)
+    alone = make_excitation({'excitation.signal': 'multisine', 'excitation.amplitude_nm': 0.08,
+                             'excitation.ramp_s': 0.0, 'excitation.rest_s': 1.0,
+                             'excitation.drive_s': 3.0}, 1e-3, 1.0)
+    t = np.arange(0.0, 8.0, 1e-3)
+    added = np.array([law.step(x, *HANGING) - alone.step(x, *HANGING) for x in t])
+    driving = (t % 4.0) < 3.0 - 1e-9
+    assert np.all(added[~driving] == 0.0)
+    assert np.abs(added[driving]) == pytest.approx(0.1)  # +-steps_nm
+    changes = np.flatnonzero(np.abs(np.diff(added[driving][:2900])) > 0.1) + 1
+    off = np.minimum(changes % 20, 20 - changes % 20)  # a float stamp may land a sample early
+    assert np.all(off <= 1) and len(changes) > 30  # bits of 20 ms, both signs
+    for bad in ({'excitation.steps_nm': -0.1}, {'excitation.steps_bit_s': 1e-4}):
+        with pytest.raises(ParameterError):
+            make_excitation(bad, 1e-3, 4.0)
+
+
 def test_the_signal_follows_the_stamps_not_the_calls():
     """Plant time: two laws fed the same stamps agree, whatever the first stamp is."""
     a = ExcitationLaw(1e-3, Signal('multisine'), 1.0, ramp_s=0.0)

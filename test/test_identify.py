@@ -205,10 +205,51 @@ def test_every_plant_of_config_comes_back_through_the_robots_encoders(files):
         assert fit.estimate[5:9] == pytest.approx(truth(plant)[5:], rel=0.1, abs=1e-5)
 
 
-# A stiction speed RK4 at 1 ms resolves on the robot's coasting arm (analysis.identification.
-# model_stiction gives 0.12-0.15 rad/s for it): at 0.05 the fit's rests ring, and g and beta
-# came out 2.6 % low (std 0.9 %), at 0.15 1.1 % low.
-MOTOR_FIT_STICTION = (0.15, 0.15)
+# The robot's Coulomb law (config/plant_armandpl.yaml: upstream's 0.01 rad/s on the arm): the
+# fit through the motor takes friction linearly implicit (refine.motor_step), stable at it.
+MOTOR_FIT_STICTION = (0.01, 0.1)
+
+
+def test_the_fits_motor_step_follows_the_robots_sharp_friction_at_the_records_step():
+    """
+    refine.motor_step at 1 ms against core.motor.Winding.drive at 20 us, upstream's 0.01 rad/s.
+
+    Explicit RK4 at 1 ms diverges on that law (h * rate about 20 on the arm); the fit's step
+    takes friction linearly implicit. Driven 0.15 s by 3 V, then coasting (zero duty): the
+    arm stops and is held by its Coulomb level; the two integrations agree to a small
+    fraction of the arm encoder's count (2 pi / 400 rad).
+    """
+    from furuta_ros.analysis.identification import motor_constants, motor_model
+    from furuta_ros.core import refine
+    from furuta_ros.core.motor import MotorParams, Winding
+    plant, motor = PlantParams.load('plant_armandpl.yaml'), MotorParams.load('motor_armandpl.yaml')
+    f = plant.friction
+    assert f.stiction_velocity_radps[0] == 0.01
+    theta = np.r_[plant.k, f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
+                  f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1], f.coulomb_static_nm,
+                  motor_constants(motor)]
+    steps, fine = 400, 50
+    volts = np.where(np.arange(steps) < 150, 3.0, 0.0)
+    q = refine.simulate_windows(theta, np.array([[0.0], [math.pi], [0.0], [0.0], [0.0]]),
+                                np.zeros((steps, 1)), np.zeros((steps, 1)), 1e-3,
+                                f.stiction_velocity_radps, rates=True,
+                                volts=volts[:, None], motor=motor_model(motor))
+    winding, x = Winding(motor), (0.0, math.pi, 0.0, 0.0)
+    reference = [x]
+    for v in volts:
+        for _ in range(fine):
+            x, _ = winding.drive(plant, x, v / motor.supply_v, 1e-3 / fine)
+        reference.append(x)
+    reference = np.array(reference)
+    angles, rates = q[0][:, :, 0], q[1][:, :, 0]
+    assert np.max(np.abs(reference[150:, 2])) > 1.0  # it moved, and then coasted
+    # Held, it creeps inside the law's band as the pendulum's reaction pushes it (3 mrad/s)
+    creep = rates[300:, 0]
+    assert np.max(np.abs(creep)) < 0.5 * f.stiction_velocity_radps[0]
+    assert creep == pytest.approx(reference[300:, 2], abs=1e-4)
+    count = 2.0 * math.pi / 400
+    assert np.max(np.abs(angles[:, 0] - reference[:, 0])) < 0.02 * count  # 0.006 measured
+    assert np.max(np.abs(angles[:, 1] - reference[:, 1])) < 0.02 * count
 
 
 def drive_by_volts(plant, motor, law, seconds, substep_s=5e-4):
@@ -247,10 +288,10 @@ def test_the_fit_through_the_motor_recovers_the_plant_and_the_motor():
     The robot driven by volts (a driver's record): plant and motor come back through encoders.
 
     Upstream's robot drawn +-10 %, its motor not the nominal (R +10 %, Kt = Ke -7 %, the
-    winding's 30 ms); an excitation with rests (the motor coasts 1 s in 4). e is held at the
-    truth (the pendulum weighed): the rest is fixed only up to that scale. The Coulomb law is
-    the model's, smoothed over MOTOR_FIT_STICTION; the bias of a sharper one is the
-    emulated robot's test's (test_ros2_cli).
+    winding's 30 ms); an excitation with rests (the motor coasts 1 s in 4) and steps (a PRBS
+    of 20 ms bits, as config/excitation_armandpl.yaml). e is held at the truth (the pendulum
+    weighed): the rest is fixed only up to that scale. The Coulomb law is the robot's
+    (MOTOR_FIT_STICTION), in the truth and in the fit.
     """
     from dataclasses import replace
     from furuta_ros.analysis.identification import STATIC_TIED
@@ -267,7 +308,8 @@ def test_the_fit_through_the_motor_recovers_the_plant_and_the_motor():
     robot = replace(motor, resistance_ohm=8.8, torque_constant_nm_per_a=0.235 * 0.93,
                     back_emf_constant_vs_per_rad=0.235 * 0.93, inductance_h=0.264)
     law = ExcitationLaw(1e-3, Signal('multisine', 0.2, 5.0, 10.0, 40), 0.2, 2.0 * math.pi,
-                        2.5, 0.005, 0.0005, rest_s=1.0, drive_s=3.0)
+                        2.5, 0.005, 0.0005, rest_s=1.0, drive_s=3.0,
+                        steps=Signal('prbs', 25.0, 50.0, seed=1), steps_nm=0.1)
     t, q, volts, effort = drive_by_volts(plant, robot, law, 30.0)
     assert np.mean(volts == 0.0) > 0.2  # the rests coast
     q[:, 1] = np.unwrap(q[:, 1])

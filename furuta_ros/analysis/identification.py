@@ -240,16 +240,20 @@ def nominal_plant(records: Sequence[Record], files: Sequence[str] = ()) -> tuple
 
 
 def model_stiction(nominal: PlantParams, start: np.ndarray, h_s: float,
-                   given: Optional[Sequence[float]] = None) -> tuple:
+                   given: Optional[Sequence[float]] = None, implicit: bool = False) -> tuple:
     """
     Return the model's stiction speeds: given, else the nominal plant's, made RK4-stable.
 
     The smooth Coulomb law rises by 1.5 static / v_s N m per rad/s: a v_s that small makes the
     model stiffer than an RK4 step of the record resolves (core.plant.check_step), and its
     windows diverge. Each joint's v_s is raised until the start's plant is stable at h_s.
+    ``implicit``: the model takes friction linearly implicit (the fit through the motor,
+    refine.motor_step), stable at any v_s: the nominal's as they are.
     """
     if given is not None:
         return tuple(float(v) for v in given)
+    if implicit and nominal.friction is not None:
+        return tuple(float(v) for v in nominal.friction.stiction_velocity_radps)
     friction = nominal.friction
     speeds = np.array(friction.stiction_velocity_radps if friction else (0.05, 0.05), float)
     theta = refine.base_from_coordinates(refine.coordinates_from_base(start))
@@ -331,7 +335,7 @@ def identify(bags: Sequence[str], out_dir: str, nominal_files: Sequence[str] = (
         motor = MotorParams.load(*motor_files)
         model, g, beta = motor_model(motor), *motor_constants(motor)
         begin = _motor_start(nominal)
-        speeds = model_stiction(nominal, np.array(begin), h, stiction)
+        speeds = model_stiction(nominal, np.array(begin), h, stiction, implicit=True)
         fit = refine.refine(fit_segments, begin + [g, beta], stiction_velocity_radps=speeds,
                             bootstrap=bootstrap, seed=seed, motor=model, fixed=('e',),
                             tied=STATIC_TIED)

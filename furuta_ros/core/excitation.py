@@ -127,6 +127,9 @@ class ExcitationLaw(Controller):
         torque, centring included: the motor coasts (zero duty leaves the robot's bridge
         open), so the record shows the arm's own friction apart from the motor's back-EMF,
         which damps the arm whenever it is driven.
+    :param steps, steps_nm: a second signal (a PRBS of short bits) added at ``steps_nm``
+        peak: steps of the motor's volts ring the arm and the winding at their common mode,
+        which fixes the motor's scale a slow signal leaves open (docs/identification.md).
     """
 
     name = 'excitation'
@@ -135,9 +138,11 @@ class ExcitationLaw(Controller):
 
     def __init__(self, dt_s, signal, amplitude_nm, arm_limit_rad=math.pi,
                  swing_limit_rad=2.0, arm_kp_nm_per_rad=0.0, arm_kd_nms_per_rad=0.0,
-                 ramp_s=1.0, max_torque_nm=math.inf, rest_s=0.0, drive_s=3.0):
-        if not 0.0 <= amplitude_nm < math.inf:
-            raise ValueError('amplitude_nm must be >= 0 and finite')
+                 ramp_s=1.0, max_torque_nm=math.inf, rest_s=0.0, drive_s=3.0, steps=None,
+                 steps_nm=0.0):
+        if not (0.0 <= amplitude_nm < math.inf and 0.0 <= steps_nm < math.inf):
+            raise ValueError('amplitude_nm and steps_nm must be >= 0 and finite')
+        self.steps, self.steps_nm = steps, float(steps_nm) if steps is not None else 0.0
         if not (arm_limit_rad > 0.0 and 0.0 < swing_limit_rad <= math.pi and ramp_s >= 0.0):
             raise ValueError('need arm_limit_rad > 0, 0 < swing_limit_rad <= pi, ramp_s >= 0')
         self.signal = signal
@@ -172,7 +177,9 @@ class ExcitationLaw(Controller):
             self.signals = [0.0, float(self.paused), float(self.pauses)]
             return 0.0  # resting: the motor coasts
         ramp = 1.0 if elapsed >= self.ramp_s else max(elapsed, 0.0) / self.ramp_s
-        excitation = 0.0 if self.paused else ramp * self.amplitude_nm * self.signal.at(elapsed)
+        excitation = 0.0 if self.paused else ramp * (
+            self.amplitude_nm * self.signal.at(elapsed)
+            + (self.steps_nm * self.steps.at(elapsed) if self.steps_nm else 0.0))
         self.signals = [excitation, float(self.paused), float(self.pauses)]
         return excitation - self.arm_kp * q0 - self.arm_kd * dq0
 

@@ -243,22 +243,25 @@ def _joint_friction(v, viscous, static, dynamic, v_s):
     return -viscous * v - coulomb
 
 
-def _coulomb_runs(v, static, dynamic, v_s):
+def _coulomb_runs(v, static, dynamic, v_s, slope=False):
     """
     Return the Coulomb term of ``_joint_friction`` for arrays (per-run coefficients or not).
 
     Branch-free, and equal to the scalar law (test_plant.py): each of its two steps is
     constant outside its own region, at sign(v) * static, so their sum less that constant is
     the law. Its own function because the scalar path, the 1 kHz plant, branches at half the
-    cost.
+    cost. ``slope``: return (the term, its derivative by v) (each step's is 6 s (1 - s) /
+    its width).
     """
-    def step(x, x0, h0, x1, h1):
-        s = np.clip((x - x0) / (x1 - x0), 0.0, 1.0)
-        return h0 + (h1 - h0) * s * s * (3.0 - 2.0 * s)
-
+    inner = np.clip((v + v_s) / (2.0 * v_s), 0.0, 1.0)
+    outer = np.clip((np.abs(v) - v_s) / (0.5 * v_s), 0.0, 1.0)
     sign = np.sign(v)
-    return (step(v, -v_s, -static, v_s, static)
-            + sign * step(np.abs(v), v_s, static, 1.5 * v_s, dynamic) - sign * static)
+    term = (static * (2.0 * inner * inner * (3.0 - 2.0 * inner) - 1.0)
+            + sign * (dynamic - static) * outer * outer * (3.0 - 2.0 * outer))
+    if not slope:
+        return term
+    return term, (6.0 * static * inner * (1.0 - inner)
+                  + 12.0 * (dynamic - static) * outer * (1.0 - outer)) / v_s
 
 
 def friction_torques(friction, dq0, dq1):
@@ -269,6 +272,24 @@ def friction_torques(friction, dq0, dq1):
                      friction.coulomb_dynamic_nm, friction.stiction_velocity_radps)
     return (_joint_friction(dq0, b[0], fs[0], fd[0], vs[0]),
             _joint_friction(dq1, b[1], fs[1], fd[1], vs[1]))
+
+
+def friction_and_slopes(friction, dq0, dq1):
+    """
+    Return ((arm, pendulum) friction torques, their derivatives by the rates) for arrays.
+
+    ``friction_torques`` and d/d(rate) of it per joint, N m s/rad (positive where a static
+    level above the dynamic one falls off); arrays of rates, per-run coefficients or not.
+    Friction must not be None.
+    """
+    b, fs, fd, vs = (friction.viscous_nms_per_rad, friction.coulomb_static_nm,
+                     friction.coulomb_dynamic_nm, friction.stiction_velocity_radps)
+    torques, slopes = [], []
+    for joint, v in enumerate((dq0, dq1)):
+        coulomb, slope = _coulomb_runs(v, fs[joint], fd[joint], vs[joint], slope=True)
+        torques.append(-b[joint] * v - coulomb)
+        slopes.append(-b[joint] - slope)
+    return tuple(torques), tuple(slopes)
 
 
 def dynamics(t, x, u, params):

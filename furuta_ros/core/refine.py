@@ -30,7 +30,8 @@ import numpy as np
 from .batch import BatchPlants
 from .identify import BASE_PARAMETERS, correlation_of, IdentificationError, physical
 from .identify import savitzky_golay
-from .plant import accelerations_sc, friction_torques, FrictionParams, PlantParams, rk4_step
+from .plant import accelerations_sc, friction_and_slopes, FrictionParams
+from .plant import PlantParams, rk4_step
 
 # What the output error fits: the base parameters and each joint's static (stiction) level,
 # which the linear start cannot see (it leaves out the rows inside the stiction region).
@@ -331,15 +332,22 @@ def motor_step(plants, x: tuple, volts, tau1, h_s, gain, damping, time_constant_
     damping = np.where(driven, damping, 0.0)
     winding = bool(np.all(np.asarray(time_constant_s) > 0.0))
     k, friction = plants.k, plants.friction
+    if friction is not None:
+        levels = [np.maximum(static, dynamic) for static, dynamic in
+                  zip(friction.coulomb_static_nm, friction.coulomb_dynamic_nm)]
 
     def slope(q1, v0, v1, m):
         if winding:
             torque, dm = m, (drive - damping * v0 - m) / time_constant_s
         else:
             torque, dm = drive - damping * v0, 0.0
-        f0, f1 = friction_torques(friction, v0, v1)
-        a0, a1 = accelerations_sc(k, np.sin(q1), np.cos(q1), v0, v1, torque + f0, tau1 + f1)
-        return a0, a1, dm
+        s, co = np.sin(q1), np.cos(q1)
+        if friction is None:
+            return (*accelerations_sc(k, s, co, v0, v1, torque, tau1), dm)
+        (f0, f1), slopes = friction_and_slopes(friction, v0, v1)
+        a0, a1 = accelerations_sc(k, s, co, v0, v1, torque + f0, tau1 + f1)
+        return (*_implicit_friction(k, s, co, (v0, v1), (f0, f1), slopes, (a0, a1), h_s,
+                                    levels, friction.viscous_nms_per_rad), dm)
 
     q0, q1, v0, v1 = x[:4]
     m = np.where(driven, x[4], 0.0) if winding else 0.0
@@ -359,6 +367,35 @@ def motor_step(plants, x: tuple, volts, tau1, h_s, gain, damping, time_constant_
     if winding:
         new = new + (m + sixth * (am + 2.0 * (bm + cm) + dm),)
     return new
+
+
+def _implicit_friction(k, s, co, rates, torques, slopes, accelerations, h_s, levels, viscous):
+    """
+    Return the accelerations with each joint's friction taken linearly implicit over h_s.
+
+    A robot's Coulomb law is sharp: upstream's rises over 0.01 rad/s, a slope of 1.5 static
+    / v_s that explicit RK4 at 1 ms resolves only below h * rate = 2.78 (2 in 10 on the
+    robot's arm). Evaluated at the rate a step of h_s would reach (Rosenbrock's linearised
+    implicit Euler), friction has slope f' / (1 - h f' / m): it holds a joint at rest
+    against less than its level, as the robot's does, and the step stays stable at any
+    v_s. ``m`` is the joint's inertia with the other joint reacting (the inverse mass
+    matrix's diagonal); the corrected Coulomb part stays within its level.
+    """
+    a, b, c, d, _ = k
+    m11, m12 = a + b * s * s, c * co
+    det = m11 * d - m12 * m12
+    inverse = (d / det, m11 / det)
+    corrections = []
+    for joint in (0, 1):
+        # Only the damping part: a slope > 0 (static above dynamic) does not stiffen the step.
+        v, f, slope = rates[joint], torques[joint], np.minimum(slopes[joint], 0.0)
+        change = slope * h_s * accelerations[joint] / (1.0 - h_s * slope * inverse[joint])
+        damping = viscous[joint] * v
+        corrections.append(np.clip(f + change + damping, -levels[joint], levels[joint])
+                           - damping - f)
+    d0, d1 = corrections
+    return (accelerations[0] + (d * d0 - m12 * d1) / det,
+            accelerations[1] + (m11 * d1 - m12 * d0) / det)
 
 
 @dataclass(frozen=True)

@@ -175,6 +175,11 @@ EXCITATION_SPECS = (
        "coasts: the arm's own friction shows apart from the back-EMF), s (0: none)",
        high=3600.0, runtime=False),
     _positive('drive_s', 3.0, 'the excitation between rests, s', high=3600.0, runtime=False),
+    _f('steps_nm', 0.0, 'peak of a PRBS added to the signal, N m (0: none): its steps of '
+       "the volts fix the motor's scale (docs/identification.md)", high=TORQUE_LIMIT_MAX_NM,
+       runtime=False),
+    _f('steps_bit_s', 0.02, "how long each of the added PRBS's bits holds, s", low=1e-3,
+       high=60.0, runtime=False),
 )
 
 PARAMETER_SPECS = {
@@ -307,7 +312,14 @@ def make_excitation(params, dt_s, max_torque_nm):
     return ExcitationLaw(dt_s, _signal(v), v['amplitude_nm'], v['arm_limit_rad'],
                          v['swing_limit_rad'], v['arm_kp_nm_per_rad'], v['arm_kd_nms_per_rad'],
                          v['ramp_s'], max_torque_nm=max_torque_nm, rest_s=v['rest_s'],
-                         drive_s=v['drive_s'])
+                         drive_s=v['drive_s'], steps=_steps(v), steps_nm=v['steps_nm'])
+
+
+def _steps(v):
+    """Return the added PRBS of ``excitation.steps_*`` (its own seed: not the signal's bits)."""
+    from ..excitation import Signal
+    return Signal('prbs', 0.5 / v['steps_bit_s'], 1.0 / v['steps_bit_s'],
+                  seed=v['seed'] + 1) if v['steps_nm'] else None
 
 
 def make_dithered(balance, params):
