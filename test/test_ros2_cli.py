@@ -524,17 +524,14 @@ def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
     bag, through the motor, with the pendulum weighed (``--nominal`` with its mass and centre
     of mass: they set e = m1 g l1, the scale volts leave open).
 
-    The tolerances are the record's, measured by four fits of three bags (docs/identification.md,
-    "Limits"): b, c, d within 1 %, Kt within 0.1 % (the scale does not enter it), the
-    pendulum's viscous friction within 3 %, R 4-6 % high, the arm's Coulomb level 1-7 %
-    high, and a 1.5-14 % low. The model's Coulomb law is smoothed over 0.12-0.15 rad/s for
-    RK4 at 1 ms (analysis.identification.model_stiction), the emulator's is upstream's
-    0.01 rad/s, and the arm, driven through a back-EMF damping 700 times its viscous
-    friction and read by a 400-count encoder, shows its inertia only in transients, where
-    that law acts. So: 2 % for b, c, d and Kt, 10 % for R and the pendulum's viscous
-    friction, 15 % for the arm's Coulomb level, 20 % for a. The arm's viscous friction (3e-4
-    N m s/rad, 4 % of its Coulomb level at 2 rad/s when coasting) this record does not
-    determine: not checked.
+    The tolerances hold the record's spread with a margin of 2.5 or more: four bags
+    (2026-12-23: three through this test, one through the nodes started one by one) gave a
+    within 1.8 %, b, c and d within 0.3 %, Kt within 0.06 %, R within 1.9 %, the arm's
+    Coulomb level within 0.5 % and its viscous friction within 3.4 %, the pendulum's within
+    1.6 %. The arm's viscous friction is 3e-4 N m s/rad behind a back-EMF damping 700 times
+    it, so it takes 10 %. What makes the motor's scale and the arm's inertia come back: the
+    fit's implicit friction (the robot's 0.01 rad/s law) and the excitation's PRBS steps
+    (docs/identification.md, "Through the motor").
     """
     from furuta_ros.analysis.identification import read_record
     from furuta_ros.cli import main as cli_main
@@ -575,8 +572,8 @@ def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
                     / motor['torque_constant_nm_per_a'] - 1.0)
     errors['R'] = identified['resistance_ohm']['value'] / motor['resistance_ohm'] - 1.0
     print({name: f'{100 * error:+.2f} %' for name, error in errors.items()})
-    tolerances = {'a': 0.20, 'b': 0.02, 'c': 0.02, 'd': 0.02, 'Kt': 0.02, 'R': 0.10,
-                  'viscous_pendulum': 0.10, 'coulomb_arm': 0.15}
+    tolerances = {'a': 0.05, 'b': 0.02, 'c': 0.02, 'd': 0.02, 'Kt': 0.02, 'R': 0.05,
+                  'viscous_arm': 0.10, 'coulomb_arm': 0.05, 'viscous_pendulum': 0.05}
     assert all(abs(errors[name]) < limit for name, limit in tolerances.items()), errors
     assert results['validation']['verdict'] == 'better than nominal', results['validation']
     assert MotorParams.load(str(out / 'motor_identified.yaml')).gear_ratio == 6.25
