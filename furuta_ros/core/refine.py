@@ -325,7 +325,8 @@ def motor_step(plants, x: tuple, volts, tau1, h_s, gain, damping, time_constant_
     Advance ``x`` by ``h_s`` under held volts through the motor (MotorModel), one RK4 step.
 
     ``x``: (q0, q1, dq0, dq1), and the winding's torque when ``time_constant_s`` (one, or
-    one per run) > 0; arrays over runs. Returns the new state in the same form.
+    one per run) > 0; arrays over runs. Returns the new state in the same form. Each stage
+    takes friction linearly implicit (:func:`_implicit_friction`): a robot's law is sharp.
     """
     driven = volts != 0.0
     drive = np.where(driven, gain * volts, 0.0)
@@ -374,8 +375,8 @@ def _implicit_friction(k, s, co, rates, torques, slopes, accelerations, h_s, lev
     Return the accelerations with each joint's friction taken linearly implicit over h_s.
 
     A robot's Coulomb law is sharp: upstream's rises over 0.01 rad/s, a slope of 1.5 static
-    / v_s that explicit RK4 at 1 ms resolves only below h * rate = 2.78 (2 in 10 on the
-    robot's arm). Evaluated at the rate a step of h_s would reach (Rosenbrock's linearised
+    / v_s, which on the robot's arm is a rate of about 19 per ms against explicit RK4's bound
+    h * rate < 2.78. Evaluated at the rate a step of h_s would reach (Rosenbrock's linearised
     implicit Euler), friction has slope f' / (1 - h f' / m): it holds a joint at rest
     against less than its level, as the robot's does, and the step stays stable at any
     v_s. ``m`` is the joint's inertia with the other joint reacting (the inverse mass
