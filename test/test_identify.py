@@ -172,6 +172,31 @@ def test_the_intervals_cover_the_truth_at_their_level_under_sensor_noise():
     assert np.mean(covered) >= 0.8, np.mean(covered, axis=0)
 
 
+def test_the_replays_initial_states_are_fitted_to_each_window():
+    """refine.fitted_states: from a rate read 20 % wrong, each window's state comes back."""
+    from furuta_ros.core import refine
+    from furuta_ros.core.excitation import ExcitationLaw, Signal
+    from furuta_ros.core.simulate import Scenario, simulate
+    plant = PlantParams.load()
+    law = ExcitationLaw(1e-3, Signal('multisine', 0.2, 5.0, 10.0), 2.0, 2.0 * math.pi, 2.5,
+                        1.0, 0.2)
+    result = simulate(plant, law, Scenario(duration_s=6.0, initial_state=(0.0, math.pi, 0, 0),
+                                           fall_limit_rad=math.inf))
+    effort = np.r_[0.0, result.u[:-1]]
+    segment = refine.Segment(result.t, result.state[:, :2], effort, np.zeros_like(effort))
+    windows = refine.cut_windows([segment], 0.5)
+    theta = np.r_[plant.k, np.zeros(6)]
+    exact = windows.x0.copy()
+    read = exact.copy()
+    read[2:] *= 1.2  # the rates a filter misreads
+    misread = refine.Windows(windows.h_s, windows.dt_s, read, windows.tau0, windows.tau1,
+                             windows.q, None, None)
+    fitted = refine.fitted_states(misread, theta, (0.05, 0.05))
+    assert np.max(np.abs(fitted[2:] - exact[2:])) < 0.01 * np.max(np.abs(exact[2:] - read[2:]))
+    error = misread.simulate(theta, (0.05, 0.05), x0=fitted) - windows.q
+    assert np.max(np.abs(error)) < 1e-6
+
+
 @pytest.mark.simulation
 @pytest.mark.parametrize('files', [('plant_point_mass.yaml',),
                                    ('plant_uniform_rods.yaml', 'friction_adams.yaml'),

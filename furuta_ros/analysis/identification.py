@@ -284,8 +284,9 @@ def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S,
     """
     Return the RMS error per state of ``plant`` replaying the segments' recorded input.
 
-    Window by window, from the state the record shows at each window's start, as the fit
-    does; angles against the record, rates against the record's smoothed derivative.
+    Window by window, each from its initial state fitted for this plant (refine.fitted_states:
+    the parameters held), as the fit does; angles against the record, rates against the
+    record's smoothed derivative.
     ``motor``: (MotorModel, g, beta) to replay a driver's volts through, instead of the
     recorded torques.
     """
@@ -297,7 +298,8 @@ def replay(plant: PlantParams, segments, window_s: float = REPLAY_WINDOW_S,
                      + (list(motor[1:]) if motor else []))
     if motor:
         windows = windows.with_motor_start(*motor[1:])
-    q, dq = windows.simulate(theta, f.stiction_velocity_radps, rates=True)
+    x0 = refine.fitted_states(windows, theta, f.stiction_velocity_radps)
+    q, dq = windows.simulate(theta, f.stiction_velocity_radps, x0=x0, rates=True)
     measured_rate = np.gradient(windows.q, windows.h_s, axis=0)
     with np.errstate(all='ignore'):
         errors = [q[:, 0] - windows.q[:, 0], q[:, 1] - windows.q[:, 1],

@@ -559,11 +559,37 @@ class _Problem:
         q = q.reshape(q.shape[0], 2, variants, n)
         base = self._residual(q[:, :, 0])
         jac_p = np.stack([(self._residual(q[:, :, 1 + i]) - base) / steps_p[i]
-                          for i in range(nf)], axis=1)
+                          for i in range(nf)], axis=1) if nf else np.zeros((base.size, 0))
         # Row r's derivative by its own window's initial state (the others do not move it).
         jac_x = np.stack([(self._residual(q[:, :, 1 + nf + i]) - base) / steps_x[i]
                           for i in range(nx)], axis=1)
         return jac_p, jac_x, base
+
+
+def fitted_states(windows: Windows, theta: np.ndarray,
+                  stiction_velocity_radps: Sequence[float], passes: int = 3) -> np.ndarray:
+    """
+    Return each window's initial state fitted to its record for ``theta``, held.
+
+    The validation's counterpart of the fit's nuisance states: a model replayed from the
+    state a smoothing filter reads at a window's start carries that reading's error (the
+    rate's, through a coarse encoder and after a step of the volts) for the whole window.
+    Gauss-Newton in the states alone; a window keeps a step only where its own misfit falls.
+    """
+    theta = np.asarray(theta, dtype=float)
+    p = coordinates_from_base(theta, len(theta))
+    problem = _Problem(windows, _joint_scales(windows, p, stiction_velocity_radps),
+                       stiction_velocity_radps, p, free=[])
+    x0 = windows.x0.copy()
+    for _ in range(passes):
+        _, jac_x, r = problem.jacobian(np.zeros(0), x0)
+        trial = x0 + _project(np.zeros((r.size, 1)), jac_x, r, windows.count)[2]
+        after = problem.jacobian(np.zeros(0), trial)[2]
+        with np.errstate(all='ignore'):
+            better = (np.sum(_by_window(after[:, None], windows.count) ** 2, axis=(1, 2))
+                      < np.sum(_by_window(r[:, None], windows.count) ** 2, axis=(1, 2)))
+        x0 = np.where(better[None, :], trial, x0)
+    return x0
 
 
 def _by_window(matrix, windows):
