@@ -172,6 +172,24 @@ def test_the_intervals_cover_the_truth_at_their_level_under_sensor_noise():
     assert np.mean(covered) >= 0.8, np.mean(covered, axis=0)
 
 
+def test_segments_of_one_busy_loop_are_cut_and_rates_far_apart_refused():
+    """A driver's loop at 720 and 870 Hz in one bag is one record; 1 kHz with 400 Hz is not."""
+    from furuta_ros.core import refine
+
+    def segment(rate_hz):
+        t = np.arange(0.0, 1.5, 1.0 / rate_hz)  # sin t rises throughout: t = arcsin q0
+        q = np.stack([np.sin(t), math.pi + 0.1 * np.cos(t)], axis=1)
+        return refine.Segment(t, q, np.zeros_like(t), np.zeros_like(t))
+
+    windows = refine.cut_windows([segment(720.0), segment(870.0)], 0.5)
+    assert windows.count == 4
+    start = np.arcsin(windows.x0[0])
+    # each segment's filter at its own rate: d/dt sin t = cos t (20 % off at the other's)
+    assert windows.x0[2] == pytest.approx(np.cos(start), abs=1e-4)
+    with pytest.raises(identify.IdentificationError, match='different rates'):
+        refine.cut_windows([segment(1000.0), segment(400.0)], 0.5)
+
+
 def test_the_replays_initial_states_are_fitted_to_each_window():
     """refine.fitted_states: from a rate read 20 % wrong, each window's state comes back."""
     from furuta_ros.core import refine

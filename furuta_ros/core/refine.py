@@ -197,12 +197,14 @@ def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 2
     h = float(np.median(np.concatenate([np.diff(s.t_s) for s in segments])))
     steps = int(round(window_s / h))
     half = smoothing // 2
-    taps = [savitzky_golay(smoothing, 2, r, h) for r in (0, 1)]
     x0, dt, tau0, tau1, q, volts = [], [], [], [], [], []
     for segment in segments:
-        if abs(segment.h_s - h) > 0.2 * h:
+        # A driver's loop on a busy host runs slower in some stretches (720 and 870 Hz in one
+        # bag): each step keeps its own period, and each segment's filter its own rate.
+        if not 0.5 * h <= segment.h_s <= 2.0 * h:
             raise IdentificationError(f'the records are sampled at different rates '
                                       f'({1.0 / segment.h_s:.4g} and {1.0 / h:.4g} Hz)')
+        taps = [savitzky_golay(smoothing, 2, r, segment.h_s) for r in (0, 1)]
         if motor is not None and segment.volts is None:
             raise IdentificationError(f'{segment.source}: no motor volts recorded; the motor '
                                       'model needs them in every record')
