@@ -190,6 +190,22 @@ def test_segments_of_one_busy_loop_are_cut_and_rates_far_apart_refused():
         refine.cut_windows([segment(1000.0), segment(400.0)], 0.5)
 
 
+def test_a_driver_record_its_safety_held_at_zero_duty_is_refused():
+    """A bag whose driver latched a fault early: volts zero in 99 % of the states."""
+    from types import SimpleNamespace
+    from furuta_ros.analysis.identification import _check_excitation, Record
+    t = np.arange(0.0, 20.0, 1e-3)
+    q = np.stack([0.1 * np.sin(t), math.pi + 0.5 * np.sin(2.0 * t)], axis=1)
+    volts = np.where(t < 0.2, 3.0, 0.0)
+    record = Record('robot_excite', t, q, np.zeros_like(q), 0.02 * np.sign(volts),
+                    np.zeros_like(t), {}, volts)
+    with pytest.raises(identify.IdentificationError, match=r'driven in 1\.0 % .*no excitation'):
+        _check_excitation(record, SimpleNamespace(counts={}))
+    _check_excitation(Record('robot_excite', t, q, np.zeros_like(q), 0.02 * np.ones_like(t),
+                             np.zeros_like(t), {}, np.where(t % 4.0 < 3.0, 3.0, 0.0)),
+                      SimpleNamespace(counts={}))
+
+
 def test_the_replays_initial_states_are_fitted_to_each_window():
     """refine.fitted_states: from a rate read 20 % wrong, each window's state comes back."""
     from furuta_ros.core import refine

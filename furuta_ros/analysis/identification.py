@@ -52,6 +52,9 @@ MIN_TORQUE_RMS_NM = 1e-6
 # A record whose commanded torque exceeds what was applied in this share of its samples was
 # clipped: the applied torque there is the limit, and the law that asked for more is unseen.
 MAX_CLIPPED_SHARE = 0.2
+# A driver's record with its motor driven in fewer states shows no excitation (the driver's
+# safety held zero torque: a latched fault, a closed gate).
+MIN_DRIVEN_SHARE = 0.2
 # What counts as clipped: the applied torque within 2 % of its largest, the command 10 % above.
 CEILING_FRACTION = 0.98
 CLIP_MARGIN = 1.1
@@ -153,6 +156,11 @@ def _check_excitation(record, run):
             f'{record.bag}: the arm torque is zero throughout (RMS {rms:.2g} N m): without a '
             'known torque the motion fixes only ratios of the parameters, not their scale '
             '(record an excitation: mode excitation, docs/identification.md)')
+    if record.volts is not None and np.mean(record.volts != 0.0) < MIN_DRIVEN_SHARE:
+        raise IdentificationError(
+            f'{record.bag}: the motor was driven in {100 * np.mean(record.volts != 0.0):.1f} % '
+            'of the states: the driver held zero duty (its faults on /diagnostics, its torque '
+            'gate), so the record shows no excitation')
     swing = float(np.ptp(record.q[:, 1]))
     if swing < 0.05:
         raise IdentificationError(
