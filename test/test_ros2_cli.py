@@ -524,11 +524,12 @@ def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
     bag, through the motor, with the pendulum weighed (``--nominal`` with its mass and centre
     of mass: they set e = m1 g l1, the scale volts leave open).
 
-    The tolerances hold the record's spread with a margin of 2.5 or more: four bags
-    (2026-12-23: three through this test, one through the nodes started one by one) gave a
-    within 1.8 %, b, c and d within 0.3 %, Kt within 0.06 %, R within 1.9 %, the arm's
-    Coulomb level within 0.5 % and its viscous friction within 3.4 %, the pendulum's within
-    1.6 %. The arm's viscous friction is 3e-4 N m s/rad behind a back-EMF damping 700 times
+    The tolerances hold the record's spread: seven bags (2026-12-23: six through this test,
+    one through the nodes started one by one, on a host whose driver loop lagged 4-6 ms at
+    the median) gave a within 1.8 %, b, c and d within 0.3 %, Kt within 0.06 %, R within
+    2.9 % (a margin of 1.7), the arm's Coulomb level within 0.5 % and its viscous friction
+    within 3.7 %, the pendulum's within 1.6 %. A bag whose driver latched a fault and held
+    zero duty is refused by read_record with the reason. The arm's viscous friction is 3e-4 N m s/rad behind a back-EMF damping 700 times
     it, so it takes 10 %. What makes the motor's scale and the arm's inertia come back: the
     fit's implicit friction (the robot's 0.01 rad/s law) and the excitation's PRBS steps
     (docs/identification.md, "Through the motor").
