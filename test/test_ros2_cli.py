@@ -529,10 +529,11 @@ def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
     the median) gave a within 1.8 %, b, c and d within 0.3 %, Kt within 0.06 %, R within
     2.9 % (a margin of 1.7), the arm's Coulomb level within 0.5 % and its viscous friction
     within 3.7 %, the pendulum's within 1.6 %. A bag whose driver latched a fault and held
-    zero duty is refused by read_record with the reason. The arm's viscous friction is 3e-4 N m s/rad behind a back-EMF damping 700 times
-    it, so it takes 10 %. What makes the motor's scale and the arm's inertia come back: the
-    fit's implicit friction (the robot's 0.01 rad/s law) and the excitation's PRBS steps
-    (docs/identification.md, "Through the motor").
+    zero duty is refused by read_record with the reason. The arm's viscous friction is
+    3e-4 N m s/rad behind a back-EMF damping 700 times it, so it takes 10 %. What makes the
+    motor's scale and the arm's inertia come back: the fit's implicit friction (the robot's
+    0.01 rad/s law) and the excitation's PRBS steps (docs/identification.md, "Through the
+    motor").
     """
     from furuta_ros.analysis.identification import read_record
     from furuta_ros.cli import main as cli_main
