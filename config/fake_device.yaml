@@ -16,3 +16,4 @@ fake_device:
     truth_period_s: 0.01       # ~/true_state rate (ground truth for tests and plots)
     max_step_s: 0.005          # longer gaps in the emulator's own loop are host pauses: not simulated
     cpu_affinity: -1           # pin to this core (the driver's exchange loop on it too: docs/hardware.md); -1 = any
+    realtime_priority: 45      # SCHED_FIFO of its loop, below the driver's 50 (a device's answers ignore host load); 0 = normal

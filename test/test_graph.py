@@ -255,6 +255,7 @@ def _start_and_wait(process, seconds=60.0):
     ('hardware_driver', {'command_grace_s': -0.001}, 'command_grace_s'),
     ('fake_device', {'max_step_s': -1.0}, 'max_step_s'),
     ('fake_device', {'cpu_affinity': 4096}, 'cpu_affinity'),
+    ('fake_device', {'realtime_priority': 100}, 'realtime_priority'),
     ('hardware_driver', {'cpu_affinity': 4096}, 'cpu_affinity'),
     ('plant_simulator', {'motor.enabled': True, 'motor.resistance_ohm': -8.4}, 'resistance_ohm'),
     ('controller', {'dual_ann.arm_rate_weight': 0.0}, 'arm_rate_weight'),

@@ -317,6 +317,9 @@ def test_the_controller_balances_the_fake_robot_end_to_end(rig_factory, controll
     assert held[len(held) // 2] < HELD_MEDIAN_DEG[controller_type], (scheduling, errors[::25])
     assert values['faults'] == '', message
     assert float(values['loop_delay_p50_s']) < 0.005
+    if scheduling.startswith('SCHED_FIFO'):  # permitted: the emulator's loop runs ahead too
+        assert os.sched_getscheduler(rig.fake.popen.pid) == os.SCHED_FIFO, rig.fake.log()
+        assert 'emulator loop: SCHED_FIFO, priority 45' in rig.fake.log()
 
 
 def test_killing_the_controller_zeroes_the_torque(rig_factory):

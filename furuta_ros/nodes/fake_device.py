@@ -50,7 +50,7 @@ from ..hardware import protocol
 from ..hardware.emulator import (DeviceClock, FirmwareEmulator, PENDULUM_ZEROS,
                                  UPSTREAM_ENCODER_SIGNS)
 from ..hardware.link import open_pty
-from ..hardware.scheduling import set_cpu_affinity
+from ..hardware.scheduling import set_cpu_affinity, set_realtime_priority
 
 FAULTS = ('none', 'garbage', 'drop', 'truncate', 'frozen_encoder', 'disconnect')
 PLANT_FILE = 'plant_armandpl.yaml'  # the robot it emulates: its plant and motor
@@ -81,6 +81,7 @@ class FakeDevice(Node):
         self.truth_period_s = require_float(values, 'truth_period_s', 0.0, 10.0)
         require_int(values, 'seed', 0, 2 ** 31 - 1)
         self._pin(require_int(values, 'cpu_affinity', -1, os.cpu_count() - 1))
+        priority = require_int(values, 'realtime_priority', 0, 99)
         self._next_truth_s = 0.0
         self.clock = DeviceClock(require_float(values, 'max_step_s', 0.0, 1.0), time.monotonic())
         signs = require_pair(values, 'encoder_signs', -1.0, 1.0)
@@ -104,12 +105,21 @@ class FakeDevice(Node):
         self.get_logger().info(f'firmware emulator on {self.port} -> {self.slave_path}; plant '
                                f'{plant.reading}, start q = [{state[0]:.4f}, {state[1]:.4f}] rad, '
                                f'pendulum encoder zero: {values["pendulum_zero"]}')
+        self._prioritise(priority)
 
     def _pin(self, cpu):
         if cpu >= 0:
             done, cpus = set_cpu_affinity(cpu)
             (self.get_logger().info if done else self.get_logger().warning)(
                 f'emulator pinned to cpu {cpus}')
+
+    def _prioritise(self, priority):
+        # Last, so that the middleware's threads, started with the node, keep normal scheduling:
+        # only the loop that answers packets runs ahead of the host's other work.
+        done, scheduling = set_realtime_priority(priority)
+        if priority > 0:
+            (self.get_logger().info if done else self.get_logger().warning)(
+                f'emulator loop: {scheduling}')
 
     def _declare_parameters(self):
         parameters = Parameters(self)
@@ -142,6 +152,9 @@ class FakeDevice(Node):
             'emulator, not simulated; 0 = wall time (furuta_ros.hardware.emulator.DeviceClock)')
         add('cpu_affinity', -1, "pin the emulator to this CPU core; the driver's "
                                 'cpu_affinity on the same core stops both together (-1: any)')
+        add('realtime_priority', 45, "SCHED_FIFO priority of the emulator's loop, below the "
+                                     "driver's exchange loop (50): a microcontroller answers "
+                                     "whatever the host's load (0: normal scheduling)")
         for name, value in load_parameters([PLANT_FILE], 'fake_device').items():
             add(name, value, f'plant parameter (default from {PLANT_FILE})')
         for name, value in load_parameters([MOTOR_FILE], 'fake_device').items():
