@@ -138,14 +138,14 @@ def test_output_error_recovers_the_plant_through_the_robots_encoders():
 
 
 @pytest.mark.simulation
-def test_the_intervals_cover_the_truth_at_their_level_under_sensor_noise():
+def test_the_intervals_cover_the_truth_at_their_level_through_the_robots_encoders():
     """
-    Over repeated draws (plant, friction, phases, noise), the 95 % intervals cover the truth.
+    Over repeated draws (plant, friction, phases), the 95 % intervals cover the truth.
 
-    Gaussian noise of 1 mrad (arm) and 0.1 mrad (pendulum) on the angles. Measured: 93 % of 72
-    intervals over 8 draws of 20 s; 6 draws of 15 s here, at least 80 % of 54 (the expected
-    51 is 1.6 intervals from its binomial mean; 43 would be 5 below). Under the encoders'
-    quantisation instead, whose error follows the motion, 71 % (docs/identification.md).
+    The angles quantised to the robot's 400 and 20480 counts a turn, by a floor (the pendulum's
+    reading then half a count off its angle on average, which the fit's encoder offset takes
+    up). Measured: 88 of 90 intervals over 10 draws of 15 s; 6 draws here, at least 85 % of
+    54 (the expected 51 is 1.6 intervals from its binomial mean; 46 would be 3.3 below).
     """
     from dataclasses import replace
     from furuta_ros.core import refine
@@ -163,13 +163,13 @@ def test_the_intervals_cover_the_truth_at_their_level_under_sensor_noise():
                             2.0 * math.pi, 2.5, 1.0, 0.2)
         result = simulate(plant, law, Scenario(duration_s=15.0, initial_state=(0.0, math.pi, 0, 0),
                                                fall_limit_rad=math.inf))
-        q = result.state[:, :2] + rng.normal(0.0, (1e-3, 1e-4), (len(result.t), 2))
         effort = np.r_[0.0, result.u[:-1]]
-        segment = refine.Segment(result.t, q, effort, np.zeros_like(effort))
+        segment = refine.Segment(result.t, quantise(result.state[:, :2]), effort,
+                                 np.zeros_like(effort))
         start, _, _ = refine.choose_start([segment], stiction_velocity_radps=(0.05, 0.05))
         fit = refine.refine([segment], start.estimate, stiction_velocity_radps=(0.05, 0.05))
         covered.append(np.abs(fit.estimate[:9] - truth(plant)) < 1.959964 * fit.std[:9])
-    assert np.mean(covered) >= 0.8, np.mean(covered, axis=0)
+    assert np.mean(covered) >= 0.85, np.mean(covered, axis=0)
 
 
 def test_segments_of_one_busy_loop_are_cut_and_rates_far_apart_refused():

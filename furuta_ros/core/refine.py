@@ -7,6 +7,10 @@ into bias. This fit compares angles only: the record is cut into windows of ``wi
 window is simulated by the plant's own RK4 (core.plant.rk4_step over a run axis, one run per
 window) from its own initial state, under the recorded torques, and the parameters and the
 windows' initial states are fitted by scipy.optimize.least_squares to the measured angles.
+Each window's pendulum reading has an offset of its own fitted too: an encoder's zero is set
+where the pendulum was at RESET (within a count of hanging at best, and a floor quantiser reads
+half a count low), and a model that must hang the pendulum at the reading's zero turns that
+offset into a bias of the parameters (the gravity term's, above all).
 Windows, rather than one long simulation, because a swinging pendulum is chaotic: a long run
 diverges from the record for any parameter error at all.
 
@@ -460,10 +464,13 @@ class _Problem:
     ``ties`` (target, source), follow their source.
     """
 
-    def __init__(self, windows, scale_rad, stiction, template, free, ties=()):
+    def __init__(self, windows, scale_rad, stiction, template, free, ties=(), offsets=True):
         self.ties = tuple(ties)
         self.w = windows
-        self.x0 = windows.x0.copy()
+        # Each window's nuisances: its initial state and, with ``offsets``, the pendulum
+        # encoder's offset (a last row, not simulated: an output's shift).
+        self.offsets = int(bool(offsets))
+        self.x0 = np.vstack([windows.x0, np.zeros((self.offsets, windows.count))])
         self.stiction = tuple(stiction)
         self.scale = np.asarray(scale_rad, dtype=float)
         self.template = np.asarray(template, dtype=float)
@@ -540,7 +547,9 @@ class _Problem:
         overhead more than its runs, so the variants cost little more than the residual
         alone.
         """
-        n, nx, nf = self.w.count, x0.shape[0], len(p)
+        n, nf = self.w.count, len(p)
+        nx = x0.shape[0] - self.offsets  # the simulated states
+        offset = x0[nx] if self.offsets else 0.0
         variants = 1 + nf + nx
         full = self.full(p)
         steps_p = 1e-6 * np.maximum(np.abs(full), 1e-3 * np.max(np.abs(full[:5])))
@@ -551,7 +560,7 @@ class _Problem:
         for i, index in enumerate(self.free):
             coordinates[index, 1 + i] += steps_p[i]
         self._tie(coordinates)
-        states = np.repeat(x0[:, None, :], variants, axis=1)  # (nx, variants, n)
+        states = np.repeat(x0[:nx, None, :], variants, axis=1)  # (nx, variants, n)
         for i in range(nx):
             states[i, 1 + nf + i] += steps_x[i]
         theta = np.stack([base_from_coordinates(c) for c in coordinates.T], axis=1)
@@ -559,13 +568,18 @@ class _Problem:
         batch = self.w.tiled(variants, states.reshape(nx, variants * n))
         q = batch.simulate(theta_runs, self.stiction)[self.rows]
         q = q.reshape(q.shape[0], 2, variants, n)
+        q[:, 1] += offset  # the pendulum's encoder reads its angle shifted by the offset
         base = self._residual(q[:, :, 0])
         jac_p = np.stack([(self._residual(q[:, :, 1 + i]) - base) / steps_p[i]
                           for i in range(nf)], axis=1) if nf else np.zeros((base.size, 0))
         # Row r's derivative by its own window's initial state (the others do not move it).
-        jac_x = np.stack([(self._residual(q[:, :, 1 + nf + i]) - base) / steps_x[i]
-                          for i in range(nx)], axis=1)
-        return jac_p, jac_x, base
+        columns = [(self._residual(q[:, :, 1 + nf + i]) - base) / steps_x[i]
+                   for i in range(nx)]
+        if self.offsets:  # d r / d offset: 1 / scale in the pendulum's rows
+            shift = np.zeros((q.shape[0], 2, n))
+            shift[:, 1] = 1.0 / self.scale[1]
+            columns.append(shift.ravel())
+        return jac_p, np.stack(columns, axis=1), base
 
 
 def fitted_states(windows: Windows, theta: np.ndarray,
@@ -581,7 +595,7 @@ def fitted_states(windows: Windows, theta: np.ndarray,
     theta = np.asarray(theta, dtype=float)
     p = coordinates_from_base(theta, len(theta))
     problem = _Problem(windows, _joint_scales(windows, p, stiction_velocity_radps),
-                       stiction_velocity_radps, p, free=[])
+                       stiction_velocity_radps, p, free=[], offsets=False)
     x0 = windows.x0.copy()
     for _ in range(passes):
         _, jac_x, r = problem.jacobian(np.zeros(0), x0)
