@@ -113,8 +113,12 @@ def test_the_model_parameter_table_is_what_each_node_declares(name, tmp_path, do
     module_name, class_name, params = NODE_CLASSES[name]
     node_class = getattr(importlib.import_module(f'furuta_ros.nodes.{module_name}'), class_name)
     _prepare(name, tmp_path)
+    scheduling = os.sched_getscheduler(0)
     declared = _build(node_class, [p.format(tmp=tmp_path) for p in params], domain)
     assert isinstance(declared, dict), declared
+    # A node built in a process of another's (a container) leaves its scheduling alone: the
+    # fake device raises its loop's thread from the loop (drive), never from the constructor.
+    assert os.sched_getscheduler(0) == scheduling, name
     prefixes = {prefix for prefix in MODEL_PREFIXES
                 if any(key.startswith(prefix) for key in declared)}
     assert prefixes == set(MODEL_PARAMETERS.get(name, ())), name

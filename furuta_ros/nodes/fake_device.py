@@ -81,7 +81,7 @@ class FakeDevice(Node):
         self.truth_period_s = require_float(values, 'truth_period_s', 0.0, 10.0)
         require_int(values, 'seed', 0, 2 ** 31 - 1)
         self._pin(require_int(values, 'cpu_affinity', -1, os.cpu_count() - 1))
-        priority = require_int(values, 'realtime_priority', 0, 99)
+        self._priority = require_int(values, 'realtime_priority', 0, 99)
         self._next_truth_s = 0.0
         self.clock = DeviceClock(require_float(values, 'max_step_s', 0.0, 1.0), time.monotonic())
         signs = require_pair(values, 'encoder_signs', -1.0, 1.0)
@@ -105,7 +105,6 @@ class FakeDevice(Node):
         self.get_logger().info(f'firmware emulator on {self.port} -> {self.slave_path}; plant '
                                f'{plant.reading}, start q = [{state[0]:.4f}, {state[1]:.4f}] rad, '
                                f'pendulum encoder zero: {values["pendulum_zero"]}')
-        self._prioritise(priority)
 
     def _pin(self, cpu):
         if cpu >= 0:
@@ -113,11 +112,12 @@ class FakeDevice(Node):
             (self.get_logger().info if done else self.get_logger().warning)(
                 f'emulator pinned to cpu {cpus}')
 
-    def _prioritise(self, priority):
-        # Last, so that the middleware's threads, started with the node, keep normal scheduling:
-        # only the loop that answers packets runs ahead of the host's other work.
-        done, scheduling = set_realtime_priority(priority)
-        if priority > 0:
+    def _prioritise(self):
+        # From the loop, not the constructor: the middleware's threads, started with the node,
+        # keep normal scheduling, and a process that only builds the node (a container, a
+        # test) keeps its own. Only the thread that answers packets runs ahead of the host.
+        done, scheduling = set_realtime_priority(self._priority)
+        if self._priority > 0:
             (self.get_logger().info if done else self.get_logger().warning)(
                 f'emulator loop: {scheduling}')
 
@@ -237,6 +237,7 @@ class FakeDevice(Node):
 
     def drive(self, executor):
         """Answer packets as they come; advance the physics when idle (runtime.spin)."""
+        self._prioritise()
         while running(self):
             if self.master is None:
                 self._wait_disconnected()
