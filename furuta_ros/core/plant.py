@@ -253,8 +253,10 @@ def _coulomb_runs(v, static, dynamic, v_s, slope=False):
     cost. ``slope``: return (the term, its derivative by v) (each step's is 6 s (1 - s) /
     its width).
     """
-    inner = np.clip((v + v_s) / (2.0 * v_s), 0.0, 1.0)
-    outer = np.clip((np.abs(v) - v_s) / (0.5 * v_s), 0.0, 1.0)
+    # np.minimum and np.maximum, not np.clip: its dispatch costs more than the arithmetic on
+    # a batch's few hundred runs, and this runs at every RK4 stage of every fit.
+    inner = np.minimum(np.maximum((v + v_s) / (2.0 * v_s), 0.0), 1.0)
+    outer = np.minimum(np.maximum((np.abs(v) - v_s) / (0.5 * v_s), 0.0), 1.0)
     sign = np.sign(v)
     term = (static * (2.0 * inner * inner * (3.0 - 2.0 * inner) - 1.0)
             + sign * (dynamic - static) * outer * outer * (3.0 - 2.0 * outer))

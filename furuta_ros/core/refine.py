@@ -398,7 +398,8 @@ def _implicit_friction(k, s, co, rates, torques, slopes, accelerations, h_s, lev
         v, f, slope = rates[joint], torques[joint], np.minimum(slopes[joint], 0.0)
         change = slope * h_s * accelerations[joint] / (1.0 - h_s * slope * inverse[joint])
         damping = viscous[joint] * v
-        corrections.append(np.clip(f + change + damping, -levels[joint], levels[joint])
+        level = levels[joint]
+        corrections.append(np.minimum(np.maximum(f + change + damping, -level), level)
                            - damping - f)
     d0, d1 = corrections
     return (accelerations[0] + (d * d0 - m12 * d1) / det,
