@@ -5,6 +5,7 @@ import math
 
 from furuta_ros.core.motor import MotorParams, Winding
 from furuta_ros.core.observer import expm_small, linear_model, ObserverNoise
+from furuta_ros.core.observer import RESTART_AFTER_PERIODS
 from furuta_ros.core.observer import StateObserver, steady_kalman_gain
 from furuta_ros.core.plant import PlantParams, rk4_step
 from furuta_ros.hardware import protocol
@@ -125,22 +126,29 @@ def test_a_pendulum_held_by_hand_leaves_the_estimate_near_rest():
     assert abs(held_estimate(ObserverNoise(held_deg=0.0))[2]) > 10.0
 
 
-def run_emulated(observer_plant=ROBOT, device_plant=ROBOT, device_motor=MOTOR, seconds=3.0):
-    """Drive a hanging robot by a multisine duty; return the RMS velocity errors (4 of them)."""
+def run_emulated(observer_plant=ROBOT, device_plant=ROBOT, device_motor=MOTOR, seconds=3.0,
+                 intervals_s=None):
+    """
+    Drive a hanging robot by a multisine duty; return the RMS velocity errors (4 of them).
+
+    ``intervals_s``: the time from each packet to the next (one per packet), 1 ms if None.
+    """
     device = FirmwareEmulator(device_plant, device_motor, (0.0, math.pi, 0.0, 0.0))
     answer = device.handle(protocol.Command(protocol.RESET), 0.0)
     observer = StateObserver(observer_plant, MOTOR, 1e-3, RESOLUTION)
     limits, duty, last_stamp, errors = DriverLimits(), 0.0, None, []
-    for k in range(1, int(seconds * 1000) + 1):
+    if intervals_s is None:
+        intervals_s = np.full(int(seconds * 1000), 1e-3)
+    times = np.cumsum(intervals_s)
+    for k, t in enumerate(times[times <= seconds], start=1):
         measured = state_from_answer(answer, limits)
         elapsed = -1.0 if last_stamp is None else (
             (answer.timestamp_us - last_stamp) % protocol.STAMP_WRAP) * 1e-6
         estimate = observer.update(measured, duty, elapsed)
         last_stamp = answer.timestamp_us
-        if k > 200:
+        if t > 0.2:
             errors.append([estimate[2] - device.state[2], measured[2] - device.state[2],
                            estimate[3] - device.state[3], measured[3] - device.state[3]])
-        t = k * 1e-3
         wanted = 0.08 * sum(math.sin(2.0 * math.pi * f * t + phase)
                             for f, phase in ((1.3, 0.0), (4.1, 1.0), (11.7, 2.0)))
         sent = protocol.duty_of(wanted)
@@ -162,6 +170,60 @@ def test_the_observer_beats_the_firmware_with_a_model_30_percent_off():
                                        back_emf_constant_vs_per_rad=0.9 * 0.235)
     arm, arm_firmware, _, _ = run_emulated(device_plant=device_plant, device_motor=device_motor)
     assert arm < arm_firmware / 2.0
+
+
+def test_each_interval_between_answers_has_a_gain_that_keeps_the_error_decaying():
+    """
+    (I - K C) A(dt) for 200 intervals from half a period to the restart's gap, each model.
+
+    K is the gain the observer takes for dt (the grid's nearest). One period's gain alone
+    makes the error grow from 4 periods on, hanging with the motor driven: a host whose
+    loop runs at 250 Hz for a while (the answers 4 ms apart) turned the estimate into a
+    runaway and then NaN.
+    """
+    plant = ROBOT.without_friction()
+    observer = StateObserver(plant, MOTOR, 1e-3, RESOLUTION)
+
+    def radius(gain, dt, hanging, coasting):
+        ad = expm_small(linear_model(plant, MOTOR, hanging, coasting)[0] * dt)
+        n = ad.shape[0]
+        return max(abs(np.linalg.eigvals((np.eye(n) - np.array(gain)[:n] @ np.eye(2, n)) @ ad)))
+
+    for dt in np.geomspace(0.5e-3, RESTART_AFTER_PERIODS * 1e-3, 200):
+        gains = observer.gains_by_interval[observer.interval_index(dt)]
+        for hanging in (False, True):
+            for coasting in (False, True):
+                assert radius(gains[hanging][coasting], dt, hanging, coasting) < 1.0, dt
+    assert radius(observer.gains[True][False], 4e-3, True, False) > 1.0
+
+
+@pytest.mark.parametrize('interval_ms', [2.0, 4.0, 8.0, 12.0, 'jittered'])
+def test_the_observer_follows_the_robot_when_its_answers_come_late(interval_ms):
+    """
+    Answers 2 to 12 ms apart, or 1 to 12 ms at random: the estimate stays near the robot's.
+
+    Measured (arm RMS, rad/s): 0.18 at 2 ms (the firmware's filter 0.87), 0.39 at 4 ms, 1.1 at
+    8 ms, 1.6 at 12 ms: with 8 ms to predict over, the model's own errors count more than
+    the firmware's 5 ms filter. The driver's runaway fault is at 40 rad/s.
+    """
+    if interval_ms == 'jittered':
+        intervals = np.random.default_rng(7).uniform(1e-3, 12e-3, 1000)
+    else:
+        intervals = np.full(1000, interval_ms * 1e-3)
+    arm, arm_firmware, pendulum, _ = run_emulated(intervals_s=intervals)
+    assert np.isfinite([arm, pendulum]).all()
+    assert arm < 2.0 and pendulum < 2.0, (arm, pendulum)
+    if interval_ms == 2.0:
+        assert arm < arm_firmware / 3.0
+
+
+def test_an_estimate_that_overflows_starts_the_observer_again_from_the_measurement():
+    observer = StateObserver(ROBOT, MOTOR, 1e-3, RESOLUTION)
+    observer.update((0.0, math.pi, 0.0, 0.0), 0.0, -1.0)
+    absurd = (1e308, math.pi, 0.5, 0.0)  # an innovation that the gain takes to inf
+    assert observer.update(absurd, 0.0, 1e-3) == absurd
+    after = observer.update((1e308, math.pi, 0.0, 0.0), 0.0, 1e-3)
+    assert np.isfinite(after).all()
 
 
 def test_the_observer_starts_from_the_measurement_and_again_after_a_gap():

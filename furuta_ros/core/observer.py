@@ -12,9 +12,13 @@ torque at 10 deg. The observer estimates the velocities instead of differentiati
 - it predicts with the model it is given (eq. (1) with friction, and the winding: the state is
   (q0, q1, dq0, dq1, i), or (q0, q1, dq0, dq1) without inductance), the duty the device applied
   held over the interval, as :meth:`Winding.drive` integrates it;
-- it corrects with the measured angles by a fixed gain: the steady-state Kalman gain of the
-  model linearised about upright or hanging, the motor driven or coasting (four gains, the one
-  of the current half and duty used), with the encoders' quantisation as measurement noise (a
+- it corrects with the measured angles by the steady-state Kalman gain of the model
+  linearised about upright or hanging, the motor driven or coasting (the one of the current
+  half and duty used), at the interval since the last answer (a grid of quarter octaves from
+  half a period to RESTART_AFTER_PERIODS: the gain of 1 ms after 4 ms of prediction makes the
+  estimation error grow at each answer, and a host whose loop runs at 250 Hz for a while
+  would turn the estimate into a runaway and then NaN), with the encoders' quantisation as
+  measurement noise (a
   count's width squared over 12) and, as process noise per period: a torque on the arm of
   ``torque_noise_nm`` (default: the arm's Coulomb friction, 8e-3 N m, whose upstream values
   disagree: 8e-3 and 0.1 in furuta/robot.py lines 118-119), a voltage of ``voltage_noise_v``
@@ -25,7 +29,9 @@ torque at 10 deg. The observer estimates the velocities instead of differentiati
   opens, when the hand lets go);
 - the firmware's velocities are used once, to start (and restart after a gap).
 
-The gains are computed once, at construction, with numpy only (a Riccati equation each).
+The gains are computed once, at construction, with numpy only (a Riccati equation each). An
+estimate that is not finite (a model pushed far outside its range) starts the observer again
+from the measurement.
 """
 
 from dataclasses import dataclass
@@ -44,6 +50,11 @@ RESTART_AFTER_PERIODS = 100
 # (8e-3 N m over 0.01 rad/s on 6.6e-5 kg m^2 of arm with the pendulum's inertia reduced:
 # 0.08 ms) and then the back-EMF (0.25 ms on that inertia): RK4 is stable for h |lambda| < 2.8.
 SUBSTEP_S = 2.5e-4
+# The intervals between answers that have a gain of their own: 2^(k / INTERVALS_PER_OCTAVE)
+# periods, from half a period to RESTART_AFTER_PERIODS; an interval takes the nearest.
+INTERVALS_PER_OCTAVE = 4
+SHORTEST_INTERVAL = -INTERVALS_PER_OCTAVE  # k of half a period
+LONGEST_INTERVAL = int(math.ceil(INTERVALS_PER_OCTAVE * math.log2(RESTART_AFTER_PERIODS)))
 
 
 @dataclass(frozen=True)
@@ -142,7 +153,13 @@ def steady_kalman_gain(ad: np.ndarray, c: np.ndarray, qd: np.ndarray, rd: np.nda
     return h @ c.T @ np.linalg.inv(c @ h @ c.T + rd)
 
 
-def _gain(plant, motor, period_s, resolution_rad, noise, hanging, coasting):
+def interval_grid(period_s: float) -> Tuple[float, ...]:
+    """Return the intervals that have a gain of their own (StateObserver.gains_by_interval)."""
+    return tuple(period_s * 2.0 ** (k / INTERVALS_PER_OCTAVE)
+                 for k in range(SHORTEST_INTERVAL, LONGEST_INTERVAL + 1))
+
+
+def _gain(plant, motor, interval_s, resolution_rad, noise, hanging, coasting):
     """Return the steady-state Kalman gain of one linear model, as tuples of floats."""
     a, g = linear_model(plant, motor, hanging, coasting)
     n = a.shape[0]
@@ -151,7 +168,8 @@ def _gain(plant, motor, period_s, resolution_rad, noise, hanging, coasting):
     spread = g @ np.diag([noise.torque_noise_nm ** 2, noise.voltage_noise_v ** 2,
                           noise.pendulum_torque_nm(plant) ** 2]) @ g.T
     rd = np.diag([width ** 2 / 12.0 for width in resolution_rad])
-    gain = steady_kalman_gain(expm_small(a * period_s), c, spread * period_s ** 2, rd)
+    # The noise is a torque (a voltage) the model does not know, held over the interval.
+    gain = steady_kalman_gain(expm_small(a * interval_s), c, spread * interval_s ** 2, rd)
     return tuple(tuple(float(v) for v in row) for row in gain)
 
 
@@ -161,7 +179,7 @@ class StateObserver:
 
     :param plant: the model the observer predicts with.
     :param motor: the motor behind the duty (with ``inductance_h``, the current is a state).
-    :param period_s: the nominal interval between measurements (the gain's).
+    :param period_s: the nominal interval between measurements (``gains``'s).
     :param resolution_rad: one count of the (arm, pendulum) encoders.
     """
 
@@ -174,10 +192,13 @@ class StateObserver:
         # hanging pendulum are different systems (an unstable pair of poles against an
         # oscillating one), and so are the arm braked by the back-EMF in 0.7 ms and the arm
         # free of it; the gain of one does not keep the estimation error of another from
-        # growing. Indexed [hanging][coasting].
-        self.gains = tuple(tuple(_gain(plant, motor, period_s, resolution_rad, noise, hanging,
-                                       coasting) for coasting in (False, True))
-                           for hanging in (False, True))
+        # growing. Indexed [interval][hanging][coasting], the intervals interval_grid's.
+        self.gains_by_interval = tuple(
+            tuple(tuple(_gain(plant, motor, interval_s, resolution_rad, noise, hanging,
+                              coasting) for coasting in (False, True))
+                  for hanging in (False, True))
+            for interval_s in interval_grid(period_s))
+        self.gains = self.gains_by_interval[-SHORTEST_INTERVAL]  # those of one period
         self.state: Optional[Tuple[float, ...]] = None
 
     def reset(self):
@@ -202,14 +223,23 @@ class StateObserver:
             return self.state
         self._predict(duty_fraction, elapsed_s)
         innovation = (q0 - self.state[0], math.remainder(q1 - self.state[1], 2.0 * math.pi))
-        gain = self.gains[math.cos(self.state[1]) < 0.0][duty_fraction == 0.0]
+        gains = self.gains_by_interval[self.interval_index(elapsed_s)]
+        gain = gains[math.cos(self.state[1]) < 0.0][duty_fraction == 0.0]
         corrected = [v + k0 * innovation[0] + k1 * innovation[1]
                      for v, (k0, k1) in zip(self.state + (self.winding.current_a,), gain)]
+        if not all(math.isfinite(v) for v in corrected):
+            self.state = None
+            return self.update(measured, duty_fraction, -1.0)
         if len(corrected) == 5:
             self.winding.current_a = corrected[4]
         corrected[1] = math.remainder(corrected[1], 2.0 * math.pi)
         self.state = tuple(corrected[:4])
         return self.state
+
+    def interval_index(self, elapsed_s: float) -> int:
+        """Return the index in gains_by_interval of the grid's interval nearest ``elapsed_s``."""
+        k = round(INTERVALS_PER_OCTAVE * math.log2(max(elapsed_s, 1e-12) / self.period_s))
+        return min(max(k, SHORTEST_INTERVAL), LONGEST_INTERVAL) - SHORTEST_INTERVAL
 
     def _predict(self, duty_fraction, elapsed_s):
         steps = max(1, int(math.ceil(elapsed_s / self.substep_s - 1e-9)))
