@@ -85,21 +85,6 @@ def test_the_array_friction_law_is_the_scalar_one():
     assert np.max(np.abs(pendulum - single[:, 1])) < 1e-17
 
 
-def test_the_array_friction_laws_slopes_are_its_derivative():
-    """plant.friction_and_slopes (the fit's implicit friction): the law and d/d(rate) of it."""
-    from furuta_ros.core.plant import friction_and_slopes, friction_torques
-    friction = PlantParams.load('plant_pendulum_length.yaml', 'friction_adams.yaml').friction
-    v, h = np.linspace(-0.4, 0.4, 20001), 1e-7
-    torques, slopes = friction_and_slopes(friction, v, -0.5 * v)
-    law = friction_torques(friction, v, -0.5 * v)
-    for joint, factor in ((0, 1.0), (1, -0.5)):
-        assert np.max(np.abs(torques[joint] - law[joint])) < 1e-17
-        above = friction_torques(friction, v + h / factor, -0.5 * v - 0.5 * h / factor)
-        below = friction_torques(friction, v - h / factor, -0.5 * v + 0.5 * h / factor)
-        numeric = (above[joint] - below[joint]) / (2.0 * h)
-        assert slopes[joint] == pytest.approx(numeric, rel=1e-4, abs=1e-6 * np.max(-slopes[joint]))
-
-
 @pytest.mark.simulation
 @pytest.mark.parametrize('init', ['zero', 'random'])
 def test_batched_dual_ann_runs_equal_the_single_run_simulator(init):

@@ -265,13 +265,13 @@ def test_every_plant_of_config_comes_back_through_the_robots_encoders(files):
 
 
 # The robot's Coulomb law (config/plant_armandpl.yaml: upstream's 0.01 rad/s on the arm): the
-# fit through the motor takes friction linearly implicit (refine.motor_step), stable at it.
+# fit through the motor takes friction linearly implicit (core.window_kernel), stable at it.
 MOTOR_FIT_STICTION = (0.01, 0.1)
 
 
 def test_the_fits_motor_step_follows_the_robots_sharp_friction_at_the_records_step():
     """
-    refine.motor_step at 1 ms against core.motor.Winding.drive at 20 us, upstream's 0.01 rad/s.
+    The fit's motor step at 1 ms against Winding.drive at 20 us, upstream's 0.01 rad/s.
 
     Explicit RK4 at 1 ms diverges on that law (h * rate about 20 on the arm); the fit's step
     takes friction linearly implicit. Driven 0.15 s by 3 V, then coasting (zero duty): the

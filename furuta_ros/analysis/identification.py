@@ -256,7 +256,7 @@ def model_stiction(nominal: PlantParams, start: np.ndarray, h_s: float,
     model stiffer than an RK4 step of the record resolves (core.plant.check_step), and its
     windows diverge. Each joint's v_s is raised until the start's plant is stable at h_s.
     ``implicit``: the model takes friction linearly implicit (the fit through the motor,
-    refine.motor_step), stable at any v_s: the nominal's as they are.
+    window_kernel.Kernel.motor_step), stable at any v_s: the nominal's as they are.
     """
     if given is not None:
         return tuple(float(v) for v in given)

@@ -243,27 +243,22 @@ def _joint_friction(v, viscous, static, dynamic, v_s):
     return -viscous * v - coulomb
 
 
-def _coulomb_runs(v, static, dynamic, v_s, slope=False):
+def _coulomb_runs(v, static, dynamic, v_s):
     """
     Return the Coulomb term of ``_joint_friction`` for arrays (per-run coefficients or not).
 
     Branch-free, and equal to the scalar law (test_plant.py): each of its two steps is
     constant outside its own region, at sign(v) * static, so their sum less that constant is
     the law. Its own function because the scalar path, the 1 kHz plant, branches at half the
-    cost. ``slope``: return (the term, its derivative by v) (each step's is 6 s (1 - s) /
-    its width).
+    cost. core.window_kernel has the same law on both joints stacked, with its slope.
     """
     # np.minimum and np.maximum, not np.clip: its dispatch costs more than the arithmetic on
-    # a batch's few hundred runs, and this runs at every RK4 stage of every fit.
+    # a batch's few hundred runs, and this runs at every RK4 stage of a batch.
     inner = np.minimum(np.maximum((v + v_s) / (2.0 * v_s), 0.0), 1.0)
     outer = np.minimum(np.maximum((np.abs(v) - v_s) / (0.5 * v_s), 0.0), 1.0)
     sign = np.sign(v)
-    term = (static * (2.0 * inner * inner * (3.0 - 2.0 * inner) - 1.0)
+    return (static * (2.0 * inner * inner * (3.0 - 2.0 * inner) - 1.0)
             + sign * (dynamic - static) * outer * outer * (3.0 - 2.0 * outer))
-    if not slope:
-        return term
-    return term, (6.0 * static * inner * (1.0 - inner)
-                  + 12.0 * (dynamic - static) * outer * (1.0 - outer)) / v_s
 
 
 def friction_torques(friction, dq0, dq1):
@@ -274,24 +269,6 @@ def friction_torques(friction, dq0, dq1):
                      friction.coulomb_dynamic_nm, friction.stiction_velocity_radps)
     return (_joint_friction(dq0, b[0], fs[0], fd[0], vs[0]),
             _joint_friction(dq1, b[1], fs[1], fd[1], vs[1]))
-
-
-def friction_and_slopes(friction, dq0, dq1):
-    """
-    Return ((arm, pendulum) friction torques, their derivatives by the rates) for arrays.
-
-    ``friction_torques`` and d/d(rate) of it per joint, N m s/rad (positive where a static
-    level above the dynamic one falls off); arrays of rates, per-run coefficients or not.
-    Friction must not be None.
-    """
-    b, fs, fd, vs = (friction.viscous_nms_per_rad, friction.coulomb_static_nm,
-                     friction.coulomb_dynamic_nm, friction.stiction_velocity_radps)
-    torques, slopes = [], []
-    for joint, v in enumerate((dq0, dq1)):
-        coulomb, slope = _coulomb_runs(v, fs[joint], fd[joint], vs[joint], slope=True)
-        torques.append(-b[joint] * v - coulomb)
-        slopes.append(-b[joint] - slope)
-    return tuple(torques), tuple(slopes)
 
 
 def dynamics(t, x, u, params):

@@ -4,9 +4,10 @@ Output-error refinement of the base parameters: simulated windows fitted to meas
 The linear start (core.identify.fit_linear) differentiates the measured angles twice, which a
 coarse encoder (the robot's arm: 400 counts per revolution) turns into noise and the smoothing
 into bias. This fit compares angles only: the record is cut into windows of ``window_s``; each
-window is simulated by the plant's own RK4 (core.plant.rk4_step over a run axis, one run per
-window) from its own initial state, under the recorded torques, and the parameters and the
-windows' initial states are fitted by scipy.optimize.least_squares to the measured angles.
+window is simulated by the plant's own RK4 (core.plant.rk4_step's step, over a run axis in
+core.window_kernel, one run per window) from its own initial state, under the recorded
+torques, and the parameters and the windows' initial states are fitted by
+scipy.optimize.least_squares to the measured angles.
 Each window's pendulum reading has an offset of its own fitted too: an encoder's zero is set
 where the pendulum was at RESET (within a count of hanging at best, and a floor quantiser reads
 half a count low), and a model that must hang the pendulum at the reading's zero turns that
@@ -31,11 +32,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .batch import BatchPlants
 from .identify import BASE_PARAMETERS, correlation_of, IdentificationError, physical
 from .identify import savitzky_golay
-from .plant import accelerations_sc, friction_and_slopes, FrictionParams
-from .plant import PlantParams, rk4_step
+from .plant import FrictionParams, PlantParams
+from .window_kernel import Kernel
 
 # What the output error fits: the base parameters and each joint's static (stiction) level,
 # which the linear start cannot see (it leaves out the rows inside the stiction region).
@@ -47,6 +47,9 @@ MOTOR_PARAMETERS = PARAMETERS + ('motor_gain', 'back_emf_damping')
 # Samples of each window compared with the record: every RESIDUAL_STRIDE-th (neighbours at
 # 1 kHz carry nearly the same information, and the Jacobian stays small).
 RESIDUAL_STRIDE = 5
+# Steps between two evaluations of sin q1 and cos q1 in simulate_windows: in between, each
+# step rotates them by its own angle (core.window_kernel.rotated), exact to rounding.
+TRIG_EVERY = 32
 # The evaluations of each fit but the last (core.refine.refine's window lengths).
 EARLY_EVALUATIONS = 10
 # The residual of a window whose simulation diverged (in units of the joint's scale).
@@ -273,6 +276,10 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
     """
     Return the angles (steps + 1, 2, runs) of windows simulated under their torques.
 
+    core.window_kernel's RK4, one run per column: the torques held each period with
+    friction explicit (core.plant.rk4_step's step), or the arm driven by the volts through
+    the motor with friction linearly implicit (Kernel.motor_step).
+
     :param theta: (count, runs) PARAMETERS (MOTOR_PARAMETERS with a motor) per run, or
         (count,) for all; ``x0``: (4, runs), or (5, runs) for a motor with a winding.
     :param dt_s: the period of each step: one for all, or (steps, runs) as Windows.dt_s.
@@ -283,31 +290,31 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
     runs = x0.shape[1]
     theta = np.asarray(theta, dtype=float)
     theta = np.broadcast_to(theta.reshape(theta.shape[0], -1), (theta.shape[0], runs))
-    ones = np.ones(runs)
-    plants = BatchPlants(tuple(theta[:5]), FrictionParams(
-        viscous_nms_per_rad=(theta[5], theta[7]), coulomb_static_nm=(theta[9], theta[10]),
-        coulomb_dynamic_nm=(theta[6], theta[8]),
-        stiction_velocity_radps=tuple(v * ones for v in stiction_velocity_radps)))
+    kernel = Kernel(theta, stiction_velocity_radps)
     steps = tau0.shape[0]
-    q = np.empty((steps + 1, 2, runs))
-    dq = np.empty((steps + 1, 2, runs)) if rates else None
+    angles = np.empty((steps + 1, 2, runs))
+    speeds = np.empty((steps + 1, 2, runs)) if rates else None
     dt = np.broadcast_to(np.asarray(dt_s, dtype=float), tau0.shape)
     substeps = motor_substeps(theta, float(np.max(dt)), motor) if motor is not None else 1
     time_constants = motor.time_constants(theta[11], theta[12]) if motor is not None else None
-    x = tuple(x0)
+    q, v = x0[0:2], x0[2:4]
+    m = x0[4] if x0.shape[0] > 4 else 0.0
+    trig = None
     for k in range(steps + 1):
-        q[k] = x[0], x[1]
+        angles[k] = q
         if rates:
-            dq[k] = x[2], x[3]
+            speeds[k] = v
         if k == steps:
             break
+        if k % TRIG_EVERY == 0:  # sin q1 and cos q1 afresh, the rotations' rounding gone
+            trig = None
         if motor is None:
-            x = rk4_step(plants, x, tau0[k], tau1[k], dt[k])
+            q, v, trig = kernel.plant_step(q, v, tau0[k], tau1[k], dt[k], trig)
             continue
         for _ in range(substeps):
-            x = motor_step(plants, x, volts[k], tau1[k], dt[k] / substeps, theta[11],
-                           theta[12], time_constants)
-    return (q, dq) if rates else q
+            q, v, m, trig = kernel.motor_step(q, v, m, volts[k], tau1[k], dt[k] / substeps,
+                                              theta[11], theta[12], time_constants, trig)
+    return (angles, speeds) if rates else angles
 
 
 def motor_substeps(theta: np.ndarray, h_s: float, motor: MotorModel) -> int:
@@ -324,86 +331,6 @@ def motor_substeps(theta: np.ndarray, h_s: float, motor: MotorModel) -> int:
     with np.errstate(all='ignore'):
         rate = np.max(beta / np.maximum(a - c * c / d, 1e-12 * a))
     return int(min(max(np.ceil(h_s * rate), 1), 64)) if np.isfinite(rate) else 64
-
-
-def motor_step(plants, x: tuple, volts, tau1, h_s, gain, damping, time_constant_s):
-    """
-    Advance ``x`` by ``h_s`` under held volts through the motor (MotorModel), one RK4 step.
-
-    ``x``: (q0, q1, dq0, dq1), and the winding's torque when ``time_constant_s`` (one, or
-    one per run) > 0; arrays over runs. Returns the new state in the same form. Each stage
-    takes friction linearly implicit (:func:`_implicit_friction`): a robot's law is sharp.
-    """
-    driven = volts != 0.0
-    drive = np.where(driven, gain * volts, 0.0)
-    damping = np.where(driven, damping, 0.0)
-    winding = bool(np.all(np.asarray(time_constant_s) > 0.0))
-    k, friction = plants.k, plants.friction
-    if friction is not None:
-        levels = [np.maximum(static, dynamic) for static, dynamic in
-                  zip(friction.coulomb_static_nm, friction.coulomb_dynamic_nm)]
-
-    def slope(q1, v0, v1, m):
-        if winding:
-            torque, dm = m, (drive - damping * v0 - m) / time_constant_s
-        else:
-            torque, dm = drive - damping * v0, 0.0
-        s, co = np.sin(q1), np.cos(q1)
-        if friction is None:
-            return (*accelerations_sc(k, s, co, v0, v1, torque, tau1), dm)
-        (f0, f1), slopes = friction_and_slopes(friction, v0, v1)
-        a0, a1 = accelerations_sc(k, s, co, v0, v1, torque + f0, tau1 + f1)
-        return (*_implicit_friction(k, s, co, (v0, v1), (f0, f1), slopes, (a0, a1), h_s,
-                                    levels, friction.viscous_nms_per_rad), dm)
-
-    q0, q1, v0, v1 = x[:4]
-    m = np.where(driven, x[4], 0.0) if winding else 0.0
-    half = 0.5 * h_s
-    a0, a1, am = slope(q1, v0, v1, m)
-    v0b, v1b, mb = v0 + half * a0, v1 + half * a1, m + half * am
-    b0, b1, bm = slope(q1 + half * v1, v0b, v1b, mb)
-    v0c, v1c, mc = v0 + half * b0, v1 + half * b1, m + half * bm
-    c0, c1, cm = slope(q1 + half * v1b, v0c, v1c, mc)
-    v0d, v1d, md = v0 + h_s * c0, v1 + h_s * c1, m + h_s * cm
-    d0, d1, dm = slope(q1 + h_s * v1c, v0d, v1d, md)
-    sixth = h_s / 6.0
-    new = (q0 + sixth * (v0 + 2.0 * (v0b + v0c) + v0d),
-           q1 + sixth * (v1 + 2.0 * (v1b + v1c) + v1d),
-           v0 + sixth * (a0 + 2.0 * (b0 + c0) + d0),
-           v1 + sixth * (a1 + 2.0 * (b1 + c1) + d1))
-    if winding:
-        new = new + (m + sixth * (am + 2.0 * (bm + cm) + dm),)
-    return new
-
-
-def _implicit_friction(k, s, co, rates, torques, slopes, accelerations, h_s, levels, viscous):
-    """
-    Return the accelerations with each joint's friction taken linearly implicit over h_s.
-
-    A robot's Coulomb law is sharp: upstream's rises over 0.01 rad/s, a slope of 1.5 static
-    / v_s, which on the robot's arm is a rate of about 19 per ms against explicit RK4's bound
-    h * rate < 2.78. Evaluated at the rate a step of h_s would reach (Rosenbrock's linearised
-    implicit Euler), friction has slope f' / (1 - h f' / m): it holds a joint at rest
-    against less than its level, as the robot's does, and the step stays stable at any
-    v_s. ``m`` is the joint's inertia with the other joint reacting (the inverse mass
-    matrix's diagonal); the corrected Coulomb part stays within its level.
-    """
-    a, b, c, d, _ = k
-    m11, m12 = a + b * s * s, c * co
-    det = m11 * d - m12 * m12
-    inverse = (d / det, m11 / det)
-    corrections = []
-    for joint in (0, 1):
-        # Only the damping part: a slope > 0 (static above dynamic) does not stiffen the step.
-        v, f, slope = rates[joint], torques[joint], np.minimum(slopes[joint], 0.0)
-        change = slope * h_s * accelerations[joint] / (1.0 - h_s * slope * inverse[joint])
-        damping = viscous[joint] * v
-        level = levels[joint]
-        corrections.append(np.minimum(np.maximum(f + change + damping, -level), level)
-                           - damping - f)
-    d0, d1 = corrections
-    return (accelerations[0] + (d * d0 - m12 * d1) / det,
-            accelerations[1] + (m11 * d1 - m12 * d0) / det)
 
 
 @dataclass(frozen=True)
