@@ -79,12 +79,12 @@ def test_without_friction_or_volts_the_motor_step_is_the_plant_step():
     kernel = Kernel(theta, STICTION)
     q, v, _ = kernel.plant_step(x[:2], x[2:], np.zeros(runs), tau1, 1e-3)
     q_m, v_m, _, _ = kernel.motor_step(x[:2], x[2:], 0.0, np.zeros(runs), tau1, 1e-3,
-                                    theta[11], theta[12], 0.0)
+                                       theta[11], theta[12], 0.0)
     assert np.vstack((q_m, v_m)) == pytest.approx(np.vstack((q, v)), rel=1e-13, abs=1e-15)
 
 
 def test_simulated_windows_follow_the_plants_rk4_over_hundreds_of_steps():
-    """sin and cos carried from step to step (refine.TRIG_EVERY): the plant's own RK4 still."""
+    """Sin and cos carried from step to step (refine.TRIG_EVERY): the plant's own RK4 still."""
     from furuta_ros.core.refine import simulate_windows, TRIG_EVERY
     runs, steps = 60, 10 * TRIG_EVERY + 7
     theta, plants = drawn(runs, seed=4)
