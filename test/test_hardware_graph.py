@@ -267,12 +267,12 @@ def _check_motor_record(bag):
     too small for one duty step is the exception); the device's clock advances by about a
     period from state to state.
     """
-    from furuta_ros.analysis.identification import _motor_volts
+    from furuta_ros.analysis.identification import _motor_volts, UNPAIRED_TAIL
     from furuta_ros.analysis.bags import load_bag
     run = load_bag(bag)
-    volts, device_t = _motor_volts(bag, run)
-    assert len(volts) == len(run.t) and np.all(np.abs(volts) <= 24.0)
-    effort = run.applied[:, 0]
+    volts, device_t, paired = _motor_volts(bag, run)
+    assert len(run.t) - UNPAIRED_TAIL <= paired == len(volts) and np.all(np.abs(volts) <= 24.0)
+    effort = run.applied[:paired, 0]
     assert np.mean((volts == 0.0) == (effort == 0.0)) > 0.99
     middle = slice(1, -1)
     fit = {shift: np.corrcoef(np.roll(volts, shift)[middle], effort[middle])[0, 1]

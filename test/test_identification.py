@@ -37,12 +37,19 @@ def excitation_run(plant, seconds=40.0, amplitude_nm=2.0, signal='multisine', ma
                                          fall_limit_rad=math.inf))
 
 
-def write_bag(path, t, state, effort, commands=None, custom=None):
-    """Write /joint_states as the plant node publishes it (wrapped q1), and the commands."""
+def write_bag(path, t, state, effort, commands=None, custom=None, motor=None):
+    """
+    Write /joint_states as the plant node publishes it (wrapped q1), and the commands.
+
+    ``motor``: each state's /hardware_driver/motor data (stamp, duty, supply, device time),
+    or None for a state without one, as hardware_driver publishes them after each state.
+    """
     writer = BagWriter(str(path), custom_data=custom or {})
     writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
     if commands is not None:
         writer.add_topic('/effort_controller/commands', 'std_msgs/msg/Float64MultiArray')
+    if motor is not None:
+        writer.add_topic('/hardware_driver/motor', 'std_msgs/msg/Float64MultiArray')
     for k, stamp in enumerate(t):
         ns = int(round(stamp * 1e9))
         msg = JointState(name=['arm_joint', 'pendulum_joint'])
@@ -55,6 +62,9 @@ def write_bag(path, t, state, effort, commands=None, custom=None):
         if commands is not None and k < len(commands):
             writer.write('/effort_controller/commands',
                          serialize_message(Float64MultiArray(data=[float(commands[k])])), ns + 1)
+        if motor is not None and motor[k] is not None:
+            writer.write('/hardware_driver/motor', serialize_message(
+                Float64MultiArray(data=[float(v) for v in motor[k]])), ns + 2)
     writer.close()
     return str(path)
 
@@ -123,6 +133,30 @@ def test_bad_bags_say_what_is_not_identifiable(tmp_path):
     with pytest.raises(IdentificationError, match='saturated'):
         identify([saturated], str(tmp_path / 'out'))
     assert cli_main(['identify', short, '--out', str(tmp_path / 'out')]) == 2
+
+
+def test_a_last_state_without_its_motor_message_is_left_out_and_one_lost_earlier_refused(
+        tmp_path):
+    """
+    The driver publishes a state, then its motor message: a recorder stopped between the two.
+
+    The record ends one state earlier; a motor message lost in the middle leaves that
+    period's volts unknown, and the bag is refused with the count.
+    """
+    from furuta_ros.analysis.identification import read_record
+    result = excitation_run(unseen_plant(), seconds=10.0)
+    t, state, effort = result.t, result.state, effort_of(result)
+    duty = np.clip(effort / 4.0, -1.0, 1.0)
+    rows = [(stamp, d, 12.0, 1000.0 + stamp) for stamp, d in zip(t, duty)]
+    cut = write_bag(tmp_path / 'cut', t, state, effort, motor=rows[:-1] + [None])
+    record = read_record(cut)
+    assert len(record.t_s) == len(record.volts) == len(t) - 1
+    assert record.volts == pytest.approx(12.0 * duty[:-1])
+    assert record.t_s == pytest.approx(t[:-1] - t[0], abs=1e-6)  # the device's clock
+    lost = write_bag(tmp_path / 'lost', t, state, effort,
+                     motor=rows[:5000] + [None] + rows[5001:])
+    with pytest.raises(IdentificationError, match=r'1 of 10001 states have no .*motor message'):
+        read_record(lost)
 
 
 def write_plant(plant, path):

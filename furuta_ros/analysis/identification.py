@@ -65,6 +65,8 @@ TIE = 0.01
 DEVICE_CLOCK_WRAP_S = 2 ** 32 * 1e-6
 # A fit through the motor starts each friction level at least this fraction of e (N m).
 MOTOR_START_FLOOR = 1e-3
+# States at a record's end that may lack their MOTOR_TOPIC message (_motor_volts).
+UNPAIRED_TAIL = 10
 # The motor a driver's record is fitted through unless --motor names another.
 MOTOR_FILE = 'motor_armandpl.yaml'
 # Through the motor each joint's static Coulomb level is its dynamic one: a static level above
@@ -95,53 +97,61 @@ def read_record(bag: str) -> Record:
     run = load_bag(bag)
     if len(run.t) < 2:
         raise IdentificationError(f'{bag}: {len(run.t)} state(s): nothing to identify')
-    q = run.state[:, :2].copy()
+    volts, device_t, paired = _motor_volts(bag, run)
+    kept = slice(0, paired)  # the states with their volts: all, or all but an unpaired tail
+    q = run.state[kept, :2].copy()
     q[:, 1] = np.unwrap(q[:, 1])
-    volts, device_t = _motor_volts(bag, run)
-    record = Record(bag, run.t if device_t is None else device_t, q, run.state[:, 2:].copy(),
-                    run.applied[:, 0].copy(), run.applied[:, 1].copy(), run.custom, volts)
+    record = Record(bag, run.t[kept] if device_t is None else device_t, q,
+                    run.state[kept, 2:].copy(), run.applied[kept, 0].copy(),
+                    run.applied[kept, 1].copy(), run.custom, volts)
     _check_excitation(record, run)
     return record
 
 
 def _motor_volts(bag, run):
     """
-    Return (volts over each state's period, the device's times) from MOTOR_TOPIC, or Nones.
+    Return (volts over each state's period, the device's times, the states they cover).
 
-    Each message names its state by stamp (``data[0]``, s); a state without one (lost) makes
-    the record's volts unknown there, and the record is refused: its volts are its input.
-    The times are the device's clock at each measurement (``data[3]``), from the first state
-    on, unwrapped: the host's stamps are the answers' arrivals, which the link's latency
-    jitters by a fraction of a period, and through the motor the fit's torque is the small
-    difference of the drive and the back-EMF, which a step's wrong length spoils.
+    From MOTOR_TOPIC; (None, None, all states) without it. Each message names its state by
+    stamp (``data[0]``, s). The driver publishes a state and then its message, so a recorder
+    stopped (Ctrl-C) between the two keeps the last state alone: up to UNPAIRED_TAIL states
+    at the end without one are left out of the record. A state without one anywhere else (a
+    message lost) makes the volts unknown there, and the record is refused: its volts are its
+    input. The times are the device's clock at each measurement (``data[3]``), from the first
+    state on, unwrapped: the host's stamps are the answers' arrivals, which the link's
+    latency jitters by a fraction of a period, and through the motor the fit's torque is the
+    small difference of the drive and the back-EMF, which a step's wrong length spoils.
     """
     if not run.counts.get(MOTOR_TOPIC):
-        return None, None
+        return None, None, len(run.t)
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import Float64MultiArray
     with BagReader(bag) as reader:
         rows = [deserialize_message(p, Float64MultiArray).data
                 for p in reader.payloads(MOTOR_TOPIC)]
     rows = np.array([r for r in rows if len(r) == len(MOTOR_FIELDS)], dtype=float)
-    if len(rows) < len(run.t):
-        raise IdentificationError(
-            f'{bag}: {len(rows)} {MOTOR_TOPIC} messages for {len(run.t)} states: the volts '
-            'are unknown where they are missing (record without loss)')
+    if not len(rows):
+        raise IdentificationError(f'{bag}: no {MOTOR_TOPIC} message holds the '
+                                  f'{len(MOTOR_FIELDS)} fields {", ".join(MOTOR_FIELDS)}')
     rows = rows[np.argsort(rows[:, 0], kind='stable')]
     stamps_s = run.start_ns * 1e-9 + run.t
-    index = np.clip(np.searchsorted(rows[:, 0], stamps_s), 1, len(rows) - 1)
-    before, after = np.abs(rows[index - 1, 0] - stamps_s), np.abs(rows[index, 0] - stamps_s)
-    nearest = np.where(before < after, index - 1, index)
-    off = np.abs(rows[nearest, 0] - stamps_s)
-    if np.max(off) > 1e-6:
-        raise IdentificationError(f'{bag}: a state has no {MOTOR_TOPIC} message of its stamp '
-                                  f'(nearest {np.max(off):.3g} s away)')
-    rows = rows[nearest]
+    index = np.searchsorted(rows[:, 0], stamps_s)
+    lower, upper = (np.clip(index - 1, 0, len(rows) - 1), np.clip(index, 0, len(rows) - 1))
+    nearest = np.where(np.abs(rows[lower, 0] - stamps_s) <= np.abs(rows[upper, 0] - stamps_s),
+                       lower, upper)
+    paired_states = np.abs(rows[nearest, 0] - stamps_s) <= 1e-6
+    paired = len(stamps_s) - int(np.argmax(paired_states[::-1])) if paired_states.any() else 0
+    unpaired = int(np.sum(~paired_states))
+    if unpaired > len(stamps_s) - paired or len(stamps_s) - paired > UNPAIRED_TAIL:
+        raise IdentificationError(
+            f'{bag}: {unpaired} of {len(stamps_s)} states have no {MOTOR_TOPIC} message of '
+            'their stamp: the volts are unknown there (record without loss)')
+    rows = rows[nearest[:paired]]
     device_s = np.unwrap(rows[:, 3], period=DEVICE_CLOCK_WRAP_S)
     if np.any(np.diff(device_s) <= 0.0):
         raise IdentificationError(f'{bag}: the device clock of {MOTOR_TOPIC} does not advance '
                                   'from state to state')
-    return rows[:, 1] * rows[:, 2], device_s - device_s[0]
+    return rows[:, 1] * rows[:, 2], device_s - device_s[0], paired
 
 
 def _check_excitation(record, run):
