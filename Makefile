@@ -34,9 +34,17 @@ $(abspath $(VENV))/ros2tools.env: $(STAMP) $(ROS2TOOLS)
 
 # Every tier (what CI runs). The tiers (test/conftest.py, setup.cfg): unit, simulation, graph,
 # realtime, package; `make test-fast` is the unit tier (under a minute), `make test-tier
-# TIER=graph` one.
+# TIER=graph` one. Two phases: the tests that may share the CPU, on TEST_WORKERS pytest-xdist
+# workers (auto: one per CPU), then the realtime tier and the tests marked alone, one at a
+# time; the exit status is the first failing phase's.
+TEST_WORKERS ?= auto
 test: $(STAMP) $(ROS2TOOLS_ENV)
-	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q test
+	status=0; \
+	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup \
+	  --phase shared test || status=$$?; \
+	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q --phase alone test \
+	  || { [ $$status -ne 0 ] || status=$$?; }; \
+	exit $$status
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q --tier unit test

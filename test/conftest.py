@@ -47,12 +47,19 @@ def peer(domain):
 
 
 TIERS = ('unit', 'simulation', 'graph', 'realtime', 'package')
+# make test's two phases: ``shared``, the tests that may run beside another (pytest-xdist,
+# one worker per core), then ``alone``, one at a time: the realtime tier and the tests
+# marked ``alone`` (a realtime loop or a wall-clock bound in another tier).
+PHASES = ('shared', 'alone')
 
 
 def pytest_addoption(parser):
-    """``--tier NAME`` (repeatable): run only the tests of these tiers (make test-fast: unit)."""
+    """``--tier NAME`` (repeatable), ``--phase shared|alone``: run only those tests."""
     parser.addoption('--tier', action='append', choices=TIERS, default=[],
                      help='run only the tests of this tier (repeatable; default: all)')
+    parser.addoption('--phase', choices=PHASES, default=None,
+                     help='run only the tests that may share the CPU (shared) or the '
+                          'others (alone); default: all')
 
 
 def tier_of(item):
@@ -60,14 +67,21 @@ def tier_of(item):
     return next((mark.name for mark in item.iter_markers() if mark.name in TIERS), None)
 
 
+def phase_of(item):
+    """Return 'alone' for a realtime test or one marked alone, else 'shared'."""
+    alone = tier_of(item) == 'realtime' or item.get_closest_marker('alone') is not None
+    return 'alone' if alone else 'shared'
+
+
 def pytest_collection_modifyitems(config, items):
-    """Refuse a test without a tier; with ``--tier``, deselect the other tiers."""
+    """Refuse a test without a tier; deselect the tiers and the phase not asked for."""
     untiered = [item.nodeid for item in items if tier_of(item) is None]
     if untiered:
         raise pytest.UsageError(f'{len(untiered)} test(s) without a tier marker '
                                 f'({", ".join(TIERS)}): ' + ', '.join(untiered[:5]))
-    wanted = config.getoption('tier')
-    if wanted:
-        kept = [item for item in items if tier_of(item) in wanted]
+    tiers, phase = config.getoption('tier'), config.getoption('phase')
+    kept = [item for item in items if (not tiers or tier_of(item) in tiers)
+            and (phase is None or phase_of(item) == phase)]
+    if len(kept) < len(items):
         config.hook.pytest_deselected(items=[item for item in items if item not in kept])
         items[:] = kept

@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-pytestmark = pytest.mark.package
+# One xdist worker for the module: its module-scoped fixture is built once.
+pytestmark = [pytest.mark.package, pytest.mark.xdist_group('experiments')]
 
 ROW_KEYS = {'table', 'scenario', 'reading', 'controller', 'hidden_neurons', 'init',
             'max_e1_5_10_deg', 'max_e1_2_10_deg', 'rms_e1_deg', 'settling_time_s', 'tv_u',

@@ -9,7 +9,8 @@ import pytest
 
 from .ros2_tools import require
 
-pytestmark = pytest.mark.package
+# One xdist worker for the module: its module-scoped fixture is built once.
+pytestmark = [pytest.mark.package, pytest.mark.xdist_group('package_layout')]
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXECUTABLES = ('plant_simulator', 'controller', 'disturbance_injector', 'recorder', 'replayer',

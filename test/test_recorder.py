@@ -18,7 +18,8 @@ import yaml
 
 from .graph_helpers import Graph, lease, next_domain
 
-pytestmark = pytest.mark.graph
+# One xdist worker for the module: its module-scoped fixture is built once.
+pytestmark = [pytest.mark.graph, pytest.mark.xdist_group('recorder')]
 
 LONG_RUN_S = 20.0  # of realtime: 20000 states and commands, 20 loop-statistics messages
 CONTRACT = {'/joint_states', '/effort_controller/commands', '/disturbance',

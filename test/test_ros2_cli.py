@@ -31,7 +31,8 @@ from .graph_helpers import lease, next_domain, Peer
 from .ros2_tools import colcon_build, Command, require, ros2, ros2_environment
 from .ros2_tools import unclean_lines
 
-pytestmark = pytest.mark.package
+# One xdist worker for the module: its module-scoped fixture is built once.
+pytestmark = [pytest.mark.package, pytest.mark.xdist_group('ros2_cli')]
 
 EXECUTABLES = ('arm_reference', 'controller', 'disturbance_injector', 'fake_device',
                'furuta-ros', 'hardware_driver', 'plant_simulator', 'recorder', 'replayer')
@@ -207,6 +208,7 @@ def _wait_for_node(env, node, timeout_s=60.0):
     _param(env, node, 'use_sim_time', timeout_s)
 
 
+@pytest.mark.alone
 def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_path):
     """Every argument, read back with ros2 param get; param set and service calls; Ctrl-C."""
     env, domain = domain_env
@@ -341,6 +343,7 @@ def _replayer_group(commands, env, tmp_path, round_name):
     return {'replayer': _run(commands, env, 'replayer', f'bag:={bags[0]}', 'loop:=true')}
 
 
+@pytest.mark.alone
 @pytest.mark.parametrize('group, order', [
     (_sim_group, ('disturbance_injector', 'arm_reference', 'controller', 'plant_simulator',
                   'recorder')),
@@ -425,6 +428,7 @@ def test_a_furuta_ros_run_mistake_is_one_line_and_exit_2(tmp_path, args, says):
     assert len(lines) == 1 and says in lines[0], lines
 
 
+@pytest.mark.alone
 def test_hardware_launch_with_the_fake_device_driven_by_ros2_lifecycle(domain_env, commands,
                                                                        tmp_path):
     """
@@ -512,6 +516,7 @@ def _robot_truth(robot_file):
             'back_emf_damping': 6.25 * gain * motor['back_emf_constant_vs_per_rad']}
 
 
+@pytest.mark.alone
 def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
         domain_env, commands, tmp_path):
     """
@@ -583,6 +588,7 @@ def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
     assert MotorParams.load(str(out / 'motor_identified.yaml')).gear_ratio == 6.25
 
 
+@pytest.mark.alone
 def test_hardware_launch_swings_the_fake_robot_up_from_hanging(domain_env, commands, tmp_path):
     """
     hardware.launch.py fake:=true swing_up:=true: the robot emulated as it starts, hanging.
@@ -633,6 +639,7 @@ def test_hardware_launch_swings_the_fake_robot_up_from_hanging(domain_env, comma
     assert 'self-test passed' in log, log[-3000:]
 
 
+@pytest.mark.alone
 def test_the_self_test_refuses_to_configure_a_robot_wired_the_other_way(
         domain_env, commands, tmp_path):
     """
