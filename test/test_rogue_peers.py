@@ -114,6 +114,7 @@ def _send_until_rejected(peer, publisher, make_state, diagnostics, reason, timeo
     return False
 
 
+@pytest.mark.alone  # a realtime graph that must balance and publish 1000 states in 1.5 s
 def test_one_rogue_state_and_an_absurd_disturbance_cannot_stop_the_loop(graph, peer):
     """q1 = 1e308 and a stamp an hour ahead: balanced; 1e308 N m: clamped, the plant runs."""
     states = peer.collect(JointState, '/joint_states')
