@@ -197,7 +197,10 @@ def test_plant_rejects_bad_commands_and_disturbances(graph, peer):
     peer.spin_for(0.05)
     disturbances.publish(JointState(name=['elbow'], effort=[1.0]))
     disturbances.publish(JointState(name=['pendulum_joint'], effort=[0.0]))  # stamp 0: late
-    peer.spin_for(0.3)
+    # The valid command reaches the applied effort; beside another test on two cores that
+    # took longer than the 0.35 s a fixed wait gave it.
+    assert peer.wait_until(lambda: states[-1].effort[0] == pytest.approx(0.3), 10.0)
+    peer.spin_for(0.1)
     efforts = np.array([s.effort[0] for s in states])
     assert np.all(np.isfinite(efforts)) and efforts[-1] == pytest.approx(0.3)
     assert plant.poll() is None
