@@ -43,7 +43,7 @@ test: $(STAMP) $(ROS2TOOLS_ENV)
 	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup \
 	  --phase shared test || status=$$?; \
 	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q --phase alone test \
-	  || { [ $$status -ne 0 ] || status=$$?; }; \
+	  || { code=$$?; [ $$status -ne 0 ] || status=$$code; }; \
 	exit $$status
 
 test-fast: $(STAMP)

@@ -18,11 +18,10 @@ torque at 10 deg. The observer estimates the velocities instead of differentiati
   half a period to RESTART_AFTER_PERIODS: the gain of 1 ms after 4 ms of prediction makes the
   estimation error grow at each answer, and a host whose loop runs at 250 Hz for a while
   would turn the estimate into a runaway and then NaN), with the encoders' quantisation as
-  measurement noise (a
-  count's width squared over 12) and, as process noise per period: a torque on the arm of
-  ``torque_noise_nm`` (default: the arm's Coulomb friction, 8e-3 N m, whose upstream values
-  disagree: 8e-3 and 0.1 in furuta/robot.py lines 118-119), a voltage of ``voltage_noise_v``
-  on the winding, and a torque on the pendulum: the hand's that holds it ``held_deg`` from
+  measurement noise (a count's width squared over 12) and, as process noise per period: a
+  torque on the arm of ``torque_noise_nm`` (default: the arm's Coulomb friction, 8e-3 N m,
+  whose upstream values disagree: 8e-3 and 0.1 in furuta/robot.py lines 118-119), a voltage
+  of ``voltage_noise_v`` on the winding, and a torque on the pendulum: the hand's that holds it ``held_deg`` from
   upright, e sin(held_deg) (15 deg, the driver's default catch window: 6.65e-3 N m on the
   robot; without it a held pendulum the model sees falling is explained by the arm, whose
   rate estimate runs away; the driver also starts the observer again when its torque gate

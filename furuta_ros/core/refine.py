@@ -4,10 +4,10 @@ Output-error refinement of the base parameters: simulated windows fitted to meas
 The linear start (core.identify.fit_linear) differentiates the measured angles twice, which a
 coarse encoder (the robot's arm: 400 counts per revolution) turns into noise and the smoothing
 into bias. This fit compares angles only: the record is cut into windows of ``window_s``; each
-window is simulated by the plant's own RK4 (core.plant.rk4_step's step, over a run axis in
-core.window_kernel, one run per window) from its own initial state, under the recorded
-torques, and the parameters and the windows' initial states are fitted by
-scipy.optimize.least_squares to the measured angles.
+window is simulated by core.window_kernel (core.plant.rk4_step's RK4 and friction law,
+rewritten over a run axis and equal to it to rounding, one run per window) from its own
+initial state, under the recorded torques, and the parameters and the windows' initial
+states are fitted by scipy.optimize.least_squares to the measured angles.
 Each window's pendulum reading has an offset of its own fitted too: an encoder's zero is set
 where the pendulum was at RESET (within a count of hanging at best, and a floor quantiser reads
 half a count low), and a model that must hang the pendulum at the reading's zero turns that
