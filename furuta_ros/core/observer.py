@@ -12,20 +12,20 @@ torque at 10 deg. The observer estimates the velocities instead of differentiati
 - it predicts with the model it is given (eq. (1) with friction, and the winding: the state is
   (q0, q1, dq0, dq1, i), or (q0, q1, dq0, dq1) without inductance), the duty the device applied
   held over the interval, as :meth:`Winding.drive` integrates it;
-- it corrects with the measured angles by the steady-state Kalman gain of the model
-  linearised about upright or hanging, the motor driven or coasting (the one of the current
-  half and duty used), at the interval since the last answer (a grid of quarter octaves from
-  half a period to RESTART_AFTER_PERIODS: the gain of 1 ms after 4 ms of prediction makes the
-  estimation error grow at each answer, and a host whose loop runs at 250 Hz for a while
-  would turn the estimate into a runaway and then NaN), with the encoders' quantisation as
-  measurement noise (a count's width squared over 12) and, as process noise per period: a
-  torque on the arm of ``torque_noise_nm`` (default: the arm's Coulomb friction, 8e-3 N m,
-  whose upstream values disagree: 8e-3 and 0.1 in furuta/robot.py lines 118-119), a voltage
-  of ``voltage_noise_v`` on the winding, and a torque on the pendulum: the hand's that holds it ``held_deg`` from
+- it corrects with the measured angles by the steady-state Kalman gain of the model linearised
+  about upright or hanging, the motor driven or coasting (the one of the current half and duty
+  used), at the interval since the last answer (a grid of quarter octaves from half a period to
+  RESTART_AFTER_PERIODS: the gain of 1 ms after 4 ms of prediction makes the estimation error
+  grow at each answer, and a host whose loop runs at 250 Hz for a while would turn the estimate
+  into a runaway and then NaN), with the encoders' quantisation as measurement noise (a count's
+  width squared over 12) and, as process noise per period: a torque on the arm of
+  ``torque_noise_nm`` (default: the arm's Coulomb friction, 8e-3 N m, whose upstream values
+  disagree: 8e-3 and 0.1 in furuta/robot.py lines 118-119), a voltage of ``voltage_noise_v`` on
+  the winding, and a torque on the pendulum: the hand's that holds it ``held_deg`` from
   upright, e sin(held_deg) (15 deg, the driver's default catch window: 6.65e-3 N m on the
-  robot; without it a held pendulum the model sees falling is explained by the arm, whose
-  rate estimate runs away; the driver also starts the observer again when its torque gate
-  opens, when the hand lets go);
+  robot; without it a held pendulum the model sees falling is explained by the arm, whose rate
+  estimate runs away; the driver also starts the observer again when its torque gate opens,
+  when the hand lets go);
 - the firmware's velocities are used once, to start (and restart after a gap).
 
 The gains are computed once, at construction, with numpy only (a Riccati equation each). An
