@@ -47,13 +47,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import qos
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .plant_simulator import PEER_CHECK_S
-from .runtime import Parameters, run_node, ThrottledWarnings
+from .runtime import deserialized, Parameters, run_node, ThrottledWarnings
+from ..core.cdr import Float64ArrayWriter, joint_state_fields, JointStateLayout
 from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, InvalidMessage, JOINT_NAMES
 from ..core.contract import ns_from_stamp, REFERENCE_TOPIC, state_from_joint_state, STATE_TOPIC
 from ..core.controllers import ARM_ANGLE_MAX_RAD, spec_value, SWINGUP_SPECS, TORQUE_LIMIT_MAX_NM
@@ -119,12 +120,14 @@ class ControllerNode(Node):
                                                  qos.COMMAND_PUBLISHER)
         self.internals_pub = self.create_publisher(Float64MultiArray, '~/internals',
                                                    qos.SIGNALS)
-        self._command = Float64MultiArray(data=[0.0])
-        self._internals = Float64MultiArray()
-        self._internals.layout.dim = [MultiArrayDimension(
-            label=','.join(('stamp_s',) + self.controller.signal_names),
-            size=len(self.controller.signal_names) + 1, stride=1)]
-        self.create_subscription(JointState, STATE_TOPIC, self._on_state, qos.STATE_CONTROL)
+        # Both written as CDR bytes (core.cdr): a message object's conversion costs more.
+        self._torque = 0.0
+        self._command = Float64ArrayWriter()
+        signals = ('stamp_s',) + self.controller.signal_names
+        self._internals = Float64ArrayWriter(((','.join(signals), len(signals), 1),))
+        self._state_layout = JointStateLayout()
+        self.create_subscription(JointState, STATE_TOPIC, self._on_state, qos.STATE_CONTROL,
+                                 raw=True)
         self._references = deque()  # (stamp_ns, q0_d, dq0_d), waiting for their time
         self.create_subscription(JointState, REFERENCE_TOPIC, self._on_reference,
                                  qos.REFERENCE_CONTROL)
@@ -191,14 +194,15 @@ class ControllerNode(Node):
             add(name, value, 'joint friction of the plant model (not used by the laws)')
         return parameters
 
-    def _on_state(self, msg):
+    def _on_state(self, serialized):
         try:
+            msg = self._state_fields(serialized)
             state = self.bounds.check(
-                state_from_joint_state(msg.name, msg.position, msg.velocity))
+                state_from_joint_state(msg.names, msg.position, msg.velocity))
         except InvalidMessage as error:
             self._reject(str(error))
             return
-        stamp_ns = ns_from_stamp(msg.header.stamp)
+        stamp_ns = msg.stamp_ns
         reason = self._stamps.admit(stamp_ns, self._clock_ns())
         if reason is not None:
             self._reject(reason)
@@ -211,18 +215,24 @@ class ControllerNode(Node):
         self._apply_references(stamp_ns)
         self._reset_after_a_block(msg.effort)
         stamp_s = stamp_ns * 1e-9
-        self._command.data[0] = self.controller.step(stamp_s, *state)
+        self._torque = self.controller.step(stamp_s, *state)
         if self.controller.recoveries != self._recoveries:
             self._recoveries = self.controller.recoveries
             self._warnings.warn(self.controller.last_recovery, error=True)
-        self.command_pub.publish(self._command)
-        self._internals.data = [stamp_s] + self.controller.signals
-        self.internals_pub.publish(self._internals)
+        self.command_pub.publish(self._command((self._torque,)))
+        self.internals_pub.publish(self._internals([stamp_s] + self.controller.signals))
         self.published += 1
+
+    def _state_fields(self, serialized):
+        """Return the JointStateFields of a state read raw (other encodings: rclpy's reader)."""
+        fields = self._state_layout.read(serialized)
+        if fields is None:
+            fields = joint_state_fields(deserialized(serialized, JointState, 'joint_states'))
+        return fields
 
     def _reset_after_a_block(self, effort):
         blocked = self._blocked.observe(effort[0] if len(effort) else None,
-                                        self._command.data[0])
+                                        self._torque)
         if blocked is not None:
             self.controller.reset()
             self._blocked_resets += 1

@@ -38,14 +38,15 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import qos
 from .peers import SolePublisher
 from .runtime import command_torque, Parameters, run_node
 from .runtime import ThrottledWarnings
-from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, JOINT_NAMES, sec_nanosec
+from ..core.cdr import Float64ArrayWriter, JointStateLayout
+from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC
 from ..core.contract import MOTOR_FIELDS, MOTOR_TOPIC, STATE_TOPIC
 from ..core.motor import MotorParams
 from ..core.observer import ObserverNoise
@@ -108,17 +109,16 @@ class HardwareDriver(LifecycleNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos.SIGNALS)
         self.motor_pub = self.create_lifecycle_publisher(Float64MultiArray, MOTOR_TOPIC,
                                                          qos.SIGNALS)
-        self._motor = Float64MultiArray()
-        self._motor.layout.dim = [MultiArrayDimension(label=','.join(MOTOR_FIELDS),
-                                                      size=len(MOTOR_FIELDS),
-                                                      stride=len(MOTOR_FIELDS))]
+        # Both written as CDR bytes (core.cdr): a message object's conversion costs more.
+        self._motor = Float64ArrayWriter(((','.join(MOTOR_FIELDS), len(MOTOR_FIELDS),
+                                           len(MOTOR_FIELDS)),))
+        self._state_layout = JointStateLayout()
         self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                  qos.COMMAND_PLANT, raw=True)  # read in place
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._sole_driver = SolePublisher(self, STATE_TOPIC)
         self.create_timer(self.settings.stats_period_s, self._publish_diagnostics)
-        self._message = JointState(name=list(JOINT_NAMES))
         self.exchange = ExchangeProcess(self.settings, self._on_loop_message,
                                         self._on_loop_exit)
         if self.autostart:
@@ -292,16 +292,11 @@ class HardwareDriver(LifecycleNode):
     def _publish_state(self, number, stamp_ns, q0, q1, dq0, dq1, applied, duty, device_us):
         stamp_ns = max(stamp_ns, self._last_stamp_ns + 1)  # strictly newer, whatever the clock
         self._last_stamp_ns = stamp_ns
-        msg = self._message
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec_nanosec(stamp_ns)
-        msg.position = [q0, q1]
-        msg.velocity = [dq0, dq1]
-        msg.effort = [applied, 0.0]
         tic = time.monotonic()
-        self.state_pub.publish(msg)
-        self._motor.data = [stamp_ns * 1e-9, duty, self.settings.motor.supply_v,
-                            device_us * 1e-6]
-        self.motor_pub.publish(self._motor)
+        self.state_pub.publish(self._state_layout.write(stamp_ns, (q0, q1), (dq0, dq1),
+                                                        (applied, 0.0)))
+        self.motor_pub.publish(self._motor((stamp_ns * 1e-9, duty, self.settings.motor.supply_v,
+                                            device_us * 1e-6)))
         self._published = number
         took = time.monotonic() - tic
         if took > 0.005:

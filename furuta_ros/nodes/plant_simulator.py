@@ -50,8 +50,9 @@ from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .runtime import command_torque, Parameters, run_node
 from .runtime import running, spin_until, stamp_from_ns, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
+from ..core.cdr import JointStateLayout
 from ..core.contract import CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, DISTURBANCE_TOPIC
-from ..core.contract import InvalidMessage, JOINT_NAMES, joint_torques, ns_from_stamp
+from ..core.contract import InvalidMessage, joint_torques, ns_from_stamp
 from ..core.contract import STATE_TOPIC, wrap_angle
 from ..core.controllers import ARM_ANGLE_MAX_RAD, TORQUE_LIMIT_MAX_NM
 from ..core.motor import MotorParams
@@ -138,8 +139,7 @@ class PlantSimulator(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(stats_period, self._publish_stats)
         self.create_timer(PEER_CHECK_S, self._check_peers)
-        self._message = JointState()
-        self._message.name = list(JOINT_NAMES)
+        self._state_layout = JointStateLayout()  # states written as CDR bytes (core.cdr)
         self.get_logger().info(
             f'{self.mode} at {1e9 / self.period_ns:g} Hz, reading {self.params.reading}, '
             f'friction {"on" if self.params.friction else "off"}, start q = '
@@ -285,16 +285,12 @@ class PlantSimulator(Node):
 
     def _publish_state(self, stamp_ns, effort):
         q0, q1, dq0, dq1 = self.plant.state
-        msg = self._message
-        msg.header.stamp = stamp_from_ns(stamp_ns)
-        # The pendulum angle is wrapped to [-pi, pi); the arm turns without limit.
-        msg.position = [q0, wrap_angle(q1)]
-        msg.velocity = [dq0, dq1]
-        msg.effort = list(effort)
         if self.clock_pub is not None:
-            self.clock_pub.publish(Clock(clock=msg.header.stamp))
+            self.clock_pub.publish(Clock(clock=stamp_from_ns(stamp_ns)))
+        # The pendulum angle is wrapped to [-pi, pi); the arm turns without limit.
+        serialized = self._state_layout.write(stamp_ns, (q0, wrap_angle(q1)), (dq0, dq1), effort)
         self._published_ns = time.monotonic_ns()
-        self.state_pub.publish(msg)
+        self.state_pub.publish(serialized)
         self._published_states += 1
 
     def _step(self, tau_arm, time_ns):

@@ -323,10 +323,19 @@ def command_torque(serialized, warnings):
 
 def _deserialized_command(serialized):
     """Deserialise a command in a form other than plain CDR, with the middleware's own code."""
+    return deserialized(serialized, Float64MultiArray, 'command')
+
+
+def deserialized(serialized, msg_type, what):
+    """
+    Return ``serialized`` deserialised by the middleware's own type support.
+
+    :raises InvalidMessage: bytes the middleware cannot read as ``msg_type``.
+    """
     try:
-        return deserialize_message(serialized, Float64MultiArray)
+        return deserialize_message(serialized, msg_type)
     except RMWError as error:  # the middleware's error for bytes it cannot read
-        raise InvalidMessage(f'command of {len(serialized)} bytes could not be read: '
+        raise InvalidMessage(f'{what} of {len(serialized)} bytes could not be read: '
                              f'{error}') from None
 
 
