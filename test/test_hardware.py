@@ -701,6 +701,28 @@ def test_the_robot_s_lqr_balances_the_emulated_robot_behind_its_winding(start_de
 
 
 @pytest.mark.simulation
+def test_the_robots_lqr_catch_from_10_deg_tolerates_5_ms_of_loop_delay():
+    """
+    The catch of test_ros2_cli's lifecycle launch, offline: the loop at 740 Hz (1.35 ms).
+
+    The command applied 4 periods (5.4 ms) after its state was measured holds the robot within
+    1 deg at 4 s; with 5 periods (6.75 ms) it is further off. That launch asserts its catch only
+    where the driver's loop delay stayed within 5 ms at p90.
+    """
+    robot = PlantParams.load('plant_armandpl.yaml')
+    motor = MotorParams.load('motor_armandpl.yaml')
+
+    def run(extra_delay):
+        return run_chain('lqr', 4.0, extra_delay, plant=robot, motor=motor, start_deg=10.0,
+                         files=ROBOT_FILES, period_s=1.35e-3)[:2]
+
+    supervisor, device = run(3)
+    assert not supervisor.tripped and upright(device, 1.0)
+    supervisor, device = run(4)
+    assert not upright(device, 1.0)
+
+
+@pytest.mark.simulation
 @pytest.mark.parametrize('start_deg', [5.0, 10.0])
 def test_the_dual_ann_s_derived_gains_hold_the_robot_through_the_driver_s_observer(start_deg):
     """

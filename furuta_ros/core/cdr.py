@@ -18,7 +18,7 @@ string[] name, float64[] position, velocity, effort. std_msgs/Float64MultiArray:
 import struct
 from typing import NamedTuple
 
-from .contract import InvalidMessage, JOINT_NAMES
+from .contract import InvalidMessage, JOINT_NAMES, ns_of, sec_nanosec
 
 # Encapsulation identifiers (XTypes 1.3, 7.6.3.1.2): plain CDR big- and little-endian.
 LITTLE_ENDIAN_HEADER = b'\x00\x01\x00\x00'
@@ -81,7 +81,7 @@ class JointStateLayout:
         count = self._count
         if not len(position) == len(velocity) == len(effort) == count:
             raise ValueError(f'JointStates of this layout have {count} values per field')
-        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        sec, nanosec = sec_nanosec(stamp_ns)
         return LITTLE_ENDIAN_HEADER + self._struct.pack(
             sec, nanosec, *self._constants, count, *position, count, *velocity, count, *effort)
 
@@ -93,7 +93,7 @@ class JointStateLayout:
             if (values[2:2 + len(self._constants)] == self._constants
                     and all(values[index] == self._count for index in self._counts)):
                 position, velocity, effort = (values[part] for part in self._slices)
-                return JointStateFields(values[0] * 1_000_000_000 + values[1], self.names,
+                return JointStateFields(ns_of(values[0], values[1]), self.names,
                                         position, velocity, effort)
         return read_joint_state(buffer)
 
@@ -140,7 +140,7 @@ class JointStateFields(NamedTuple):
 def joint_state_fields(msg) -> JointStateFields:
     """Return the JointStateFields of a sensor_msgs/JointState message object."""
     stamp = msg.header.stamp
-    return JointStateFields(stamp.sec * 1_000_000_000 + stamp.nanosec, tuple(msg.name),
+    return JointStateFields(ns_of(stamp.sec, stamp.nanosec), tuple(msg.name),
                             tuple(msg.position), tuple(msg.velocity), tuple(msg.effort))
 
 
@@ -180,7 +180,7 @@ class _Reader:
         self.string()  # frame_id
         names = tuple(self.string() for _ in range(self.count(4)))
         position, velocity, effort = (self.doubles() for _ in range(3))
-        return JointStateFields(sec * 1_000_000_000 + nanosec, names, position, velocity, effort)
+        return JointStateFields(ns_of(sec, nanosec), names, position, velocity, effort)
 
     def count(self, element_size):
         """Read a sequence's length; refuse one longer than the bytes left could hold."""
