@@ -432,10 +432,15 @@ class _Problem:
         return spread
 
     def residual(self, p):
-        """Return the projected residual at ``p``; its Jacobian is computed on the way."""
+        """
+        Return the projected residual at ``p``; its Jacobian is computed on the way.
+
+        The passes before the last simulate the states' variants alone: their step needs
+        d r / d x0 only, and the parameters' variants are most of a batch.
+        """
         x0 = self.x0
-        for _ in range(self.passes):
-            jac_p, jac_x, r = self.jacobian(p, x0)
+        for k in range(self.passes):
+            jac_p, jac_x, r = self.jacobian(p, x0, parameters=k == self.passes - 1)
             if not (np.all(np.isfinite(r)) and np.all(np.isfinite(jac_p))
                     and np.all(np.isfinite(jac_x))):
                 # A simulation that diverged: a residual larger than any, so that the step
@@ -467,25 +472,25 @@ class _Problem:
     def _residual(self, q):
         return ((q - self.measured) / self.scale[None, :, None]).ravel()
 
-    def jacobian(self, p, x0):
+    def jacobian(self, p, x0, parameters=True):
         """
         Return (d r / d p, d r / d x0 of each row's own window, r) by forward differences.
 
-        One batch: 1 + free + states runs per window. A batch's cost is its steps' numpy
-        overhead more than its runs, so the variants cost little more than the residual
-        alone.
+        One batch: 1 + free + states runs per window (without ``parameters``, 1 + states: d r
+        / d p then has no columns). A batch's cost is its steps' numpy overhead more than its
+        runs, so the variants cost less than their count says.
         """
-        n, nf = self.w.count, len(p)
+        n, nf = self.w.count, (len(p) if parameters else 0)
         nx = x0.shape[0] - self.offsets  # the simulated states
         offset = x0[nx] if self.offsets else 0.0
         variants = 1 + nf + nx
         full = self.full(p)
         steps_p = 1e-6 * np.maximum(np.abs(full), 1e-3 * np.max(np.abs(full[:5])))
         steps_p[5:] = 1e-6 * np.maximum(np.abs(full[5:]), 1e-6)
-        steps_p = steps_p[self.free]
+        steps_p = steps_p[self.free][:nf]
         steps_x = np.array([1e-6, 1e-6, 1e-5, 1e-5, 1e-6][:nx])
         coordinates = np.repeat(full[:, None], variants, axis=1)
-        for i, index in enumerate(self.free):
+        for i, index in enumerate(self.free[:nf]):
             coordinates[index, 1 + i] += steps_p[i]
         self._tie(coordinates)
         states = np.repeat(x0[:nx, None, :], variants, axis=1)  # (nx, variants, n)
@@ -538,7 +543,8 @@ def fitted_states(windows: Windows, theta: np.ndarray,
 
 def _by_window(matrix, windows):
     """Return (windows, rows of one window, columns) of a (rows, columns) matrix."""
-    return matrix.reshape(-1, windows, matrix.shape[-1]).transpose(1, 0, 2)
+    rows = matrix.shape[0] // windows  # not -1: a matrix of no columns has no size to divide
+    return matrix.reshape(rows, windows, matrix.shape[-1]).transpose(1, 0, 2)
 
 
 def _project(jac_p, jac_x, r, windows):
@@ -560,7 +566,7 @@ def _project(jac_p, jac_x, r, windows):
     projected_r = rw + np.einsum('wri,wi->wr', jx, step)
     projected_jac = jp - np.einsum('wri,wij->wrj', jx, along)
     return (projected_r.T.ravel(),
-            projected_jac.transpose(1, 0, 2).reshape(-1, jp.shape[-1]), step.T)
+            projected_jac.transpose(1, 0, 2).reshape(r.size, jp.shape[-1]), step.T)
 
 
 def refine(segments: Sequence[Segment], start: np.ndarray,
