@@ -57,6 +57,7 @@ DIVERGED = 1e6
 # least_squares runs of each fit at most: a run that ends with its trust region shrunk to
 # nothing (xtol) while the cost still falls starts again from where it stopped.
 RUNS = 3
+SETTLE_PASSES = 1  # refine: Gauss-Newton passes in the windows' states before each fit
 # The unit of a fit coordinate that starts at 0 (or near): this share of the largest inertia
 # coordinate for an inertia, of e for a friction level.
 UNIT_FLOOR = 1e-3
@@ -469,21 +470,52 @@ class _Problem:
             self.x0 = self.x0 + _project(jac_p, jac_x, r, self.w.count)[2]
         return self.jacobian(p, self.x0)
 
+    def settle_states(self, p, passes=SETTLE_PASSES, halvings=3):
+        """
+        Move each window's state towards its optimum for ``p`` where its own residual falls.
+
+        Before a fit: least_squares takes the first evaluation's cost as its reference, and
+        that cost is the residual predicted after one linear step in the states. From states
+        cut from the record (a coarse encoder's differentiated velocities) over long windows
+        the prediction can lie far below what any step reaches, and every step is refused.
+        A Gauss-Newton step in a window's state is taken, halved up to ``halvings`` times,
+        where it lowers that window's residual.
+        """
+        count = self.w.count
+        for _ in range(passes):
+            _, jac_x, r = self.jacobian(p, self.x0, parameters=False)
+            if not (np.all(np.isfinite(r)) and np.all(np.isfinite(jac_x))):
+                return
+            step = _project(np.zeros((r.size, 0)), jac_x, r, count)[2]
+            before = np.sum(r.reshape(-1, count) ** 2, axis=0)
+            pending = np.ones(count, dtype=bool)
+            for halving in range(halvings + 1):
+                trial = self.x0 + step * (0.5 ** halving) * pending
+                after = self.jacobian(p, trial, parameters=False, initial_states=False)[2]
+                after = np.sum(after.reshape(-1, count) ** 2, axis=0)
+                better = pending & np.isfinite(after) & (after < before)
+                self.x0[:, better] = trial[:, better]
+                pending &= ~better
+                if not pending.any():
+                    break
+
     def _residual(self, q):
         return ((q - self.measured) / self.scale[None, :, None]).ravel()
 
-    def jacobian(self, p, x0, parameters=True):
+    def jacobian(self, p, x0, parameters=True, initial_states=True):
         """
         Return (d r / d p, d r / d x0 of each row's own window, r) by forward differences.
 
-        One batch: 1 + free + states runs per window (without ``parameters``, 1 + states: d r
-        / d p then has no columns). A batch's cost is its steps' numpy overhead more than its
-        runs, so the variants cost less than their count says.
+        One batch: 1 + free + states runs per window; without ``parameters`` or
+        ``initial_states`` their variants are left out, and their derivative has no columns.
+        A batch's cost is its steps' numpy overhead more than its runs, so the variants cost
+        less than their count says.
         """
         n, nf = self.w.count, (len(p) if parameters else 0)
         nx = x0.shape[0] - self.offsets  # the simulated states
+        ns = nx if initial_states else 0
         offset = x0[nx] if self.offsets else 0.0
-        variants = 1 + nf + nx
+        variants = 1 + nf + ns
         full = self.full(p)
         steps_p = 1e-6 * np.maximum(np.abs(full), 1e-3 * np.max(np.abs(full[:5])))
         steps_p[5:] = 1e-6 * np.maximum(np.abs(full[5:]), 1e-6)
@@ -494,7 +526,7 @@ class _Problem:
             coordinates[index, 1 + i] += steps_p[i]
         self._tie(coordinates)
         states = np.repeat(x0[:nx, None, :], variants, axis=1)  # (nx, variants, n)
-        for i in range(nx):
+        for i in range(ns):
             states[i, 1 + nf + i] += steps_x[i]
         theta = np.stack([base_from_coordinates(c) for c in coordinates.T], axis=1)
         theta_runs = np.repeat(theta, n, axis=1)  # variant-major: run = variant * n + window
@@ -507,12 +539,13 @@ class _Problem:
                           for i in range(nf)], axis=1) if nf else np.zeros((base.size, 0))
         # Row r's derivative by its own window's initial state (the others do not move it).
         columns = [(self._residual(q[:, :, 1 + nf + i]) - base) / steps_x[i]
-                   for i in range(nx)]
-        if self.offsets:  # d r / d offset: 1 / scale in the pendulum's rows
+                   for i in range(ns)]
+        if self.offsets and initial_states:  # d r / d offset: 1 / scale in the pendulum's rows
             shift = np.zeros((q.shape[0], 2, n))
             shift[:, 1] = 1.0 / self.scale[1]
             columns.append(shift.ravel())
-        return jac_p, np.stack(columns, axis=1), base
+        jac_x = np.stack(columns, axis=1) if columns else np.zeros((base.size, 0))
+        return jac_p, jac_x, base
 
 
 def fitted_states(windows: Windows, theta: np.ndarray,
@@ -620,6 +653,7 @@ def refine(segments: Sequence[Segment], start: np.ndarray,
         last = length == window_s[-1]
         # The earlier fits only bring the estimate near: loose tolerances, few evaluations.
         tolerance = 1e-8 if last else 1e-4
+        problem.settle_states(np.maximum(p0[free], lower))
         p_free, runs = _minimise(problem, np.maximum(p0[free], lower), lower,
                                  max_iterations if last else EARLY_EVALUATIONS, tolerance)
         evaluations += runs
