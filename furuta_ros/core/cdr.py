@@ -3,8 +3,9 @@ Plain CDR of the two message types on the 1 kHz loop, written and read in place 
 
 A node that publishes ``bytes`` skips rclpy's conversion of a Python message to its C form,
 and one that subscribes ``raw=True`` skips the conversion back: on the project's two-vCPU
-host these cost 20-70 us a message each, a tenth of a loop's budget (docs/benchmarks.md,
-"Graph"). The layouts are those of OMG DDS-XTypes 1.3, 7.4.1 (XCDR version 1, the form
+host these cost 20-70 us a message each (measured 2026-12-24: rclpy's serialize_message of
+the contract's JointState 24 us in a tight loop, a typed publish 70 us above a raw one at
+1 kHz). The layouts are those of OMG DDS-XTypes 1.3, 7.4.1 (XCDR version 1, the form
 rmw_fastrtps gives ROS 2 messages): primitives aligned to their size, relative to the end of
 the 4-byte encapsulation header; a string as its uint32 length (with the NUL), its bytes and
 a NUL; a sequence as its uint32 count and then its elements. test_cdr.py holds every writer
@@ -40,9 +41,10 @@ class JointStateLayout:
     """
     JointStates of fixed joint names and frame as one struct: ``write`` and ``read``.
 
-    A message of this layout is one struct.pack or unpack (2-4 us, against rclpy's 20-70 us to
-    convert a message). Reading ignores the pad bytes, which rclpy leaves unset, and falls back
-    to a walk of the buffer (read_joint_state) for a message of any other layout.
+    A message of this layout is one struct.pack or unpack (measured 2026-12-24: 3 us to write,
+    9 us to read, against 24 us for rclpy to serialise and 61 us to deserialise one). Reading
+    ignores the pad bytes, which rclpy leaves unset, and falls back to a walk of the buffer
+    (read_joint_state) for a message of any other layout.
     """
 
     def __init__(self, names=JOINT_NAMES, frame_id=''):
