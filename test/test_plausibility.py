@@ -9,8 +9,9 @@ import struct
 import warnings
 
 from furuta_ros.core import disturbance
+from furuta_ros.core.cdr import torque_from_serialized_command
 from furuta_ros.core.contract import InvalidMessage, joint_torques, state_from_joint_state
-from furuta_ros.core.contract import torque_from_command, torque_from_serialized_command
+from furuta_ros.core.contract import torque_from_command
 from furuta_ros.core.controllers import CONTROLLER_TYPES, load_controller, PARAMETER_SPECS
 from furuta_ros.core.controllers import make_controller, spec_value
 from furuta_ros.core.params import ParameterError

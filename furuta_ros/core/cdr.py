@@ -19,11 +19,14 @@ string[] name, float64[] position, velocity, effort. std_msgs/Float64MultiArray:
 import struct
 from typing import NamedTuple
 
-from .contract import InvalidMessage, JOINT_NAMES, ns_of, sec_nanosec
+from .contract import InvalidMessage, JOINT_NAMES, ns_of, sec_nanosec, torque_from_command
 
-# Encapsulation identifiers (XTypes 1.3, 7.6.3.1.2): plain CDR big- and little-endian.
+# Encapsulation identifiers (XTypes 1.3, 7.6.3.1.2): plain CDR big- and little-endian, the
+# form the ROS 2 middlewares give a raw reader. Any other (XCDR2, say) is left to rclpy.
 LITTLE_ENDIAN_HEADER = b'\x00\x01\x00\x00'
 _BYTE_ORDERS = {b'\x00\x00': '>', b'\x00\x01': '<'}
+_UINT32 = {order: struct.Struct(order + 'I') for order in _BYTE_ORDERS.values()}
+_DOUBLE = {order: struct.Struct(order + 'd') for order in _BYTE_ORDERS.values()}
 _HEADER_SIZE = 4
 
 
@@ -151,7 +154,7 @@ def read_joint_state(buffer: bytes):
     Return the JointStateFields of a serialized JointState, or None for another encapsulation.
 
     None leaves the message to the middleware's own type support (XCDR2, say), as
-    contract.torque_from_serialized_command does for commands.
+    torque_from_serialized_command does for commands.
 
     :raises InvalidMessage: a truncated buffer or one that is not a JointState.
     """
@@ -174,7 +177,7 @@ class _Reader:
         self.buffer = buffer
         self.order = order
         self.offset = _HEADER_SIZE
-        self._u32 = struct.Struct(order + 'I')
+        self._u32 = _UINT32[order]
 
     def joint_state(self):
         sec, nanosec = struct.unpack_from(self.order + 'iI', self.buffer, self.offset)
@@ -210,3 +213,47 @@ class _Reader:
         values = struct.unpack_from(f'{self.order}{count}d', self.buffer, self.offset)
         self.offset += 8 * count
         return values
+
+
+def torque_from_serialized_command(buffer: bytes):
+    """
+    Return the torque of a serialized std_msgs/Float64MultiArray command, or None.
+
+    Parsed in place, without building a message: a flood of bad commands then costs the reader
+    a fraction of a microsecond each instead of a full deserialisation. None means an
+    encapsulation other than plain CDR, which the caller deserialises with the middleware's
+    own type support.
+
+    :raises InvalidMessage: a truncated buffer, a length other than 1, a non-finite value.
+    """
+    order = _BYTE_ORDERS.get(bytes(buffer[:2]))
+    if order is None:
+        if len(buffer) < _HEADER_SIZE:
+            raise InvalidMessage(f'command of {len(buffer)} bytes is not a Float64MultiArray')
+        return None
+    try:
+        count, end = _data_count(buffer, _UINT32[order])
+    except struct.error:
+        raise InvalidMessage(f'command of {len(buffer)} bytes is truncated or not a '
+                             'Float64MultiArray') from None
+    if count != 1:
+        raise InvalidMessage(f'command must be data = [u] (one torque), got {count} values')
+    if len(buffer) < end:
+        raise InvalidMessage(f'command of {len(buffer)} bytes is truncated')
+    return torque_from_command(_DOUBLE[order].unpack_from(buffer, end - 8))
+
+
+def _data_count(buffer, u32):
+    """Walk a Float64MultiArray's layout; return (len(data), the end offset of data[0])."""
+    (dimensions,) = u32.unpack_from(buffer, _HEADER_SIZE)
+    offset = _HEADER_SIZE + 4
+    if dimensions > len(buffer):
+        raise struct.error('more dimensions than bytes')
+    for _ in range(dimensions):
+        (label_size,) = u32.unpack_from(buffer, offset)
+        offset += 4 + label_size
+        offset += _padding(offset, 4) + 8  # the label, then size and stride
+    offset += 4  # data_offset
+    (count,) = u32.unpack_from(buffer, offset)
+    offset += 4
+    return count, offset + _padding(offset, 8) + 8

@@ -14,7 +14,6 @@ profile names of ``furuta_ros.nodes.qos`` (where each profile's depth has its re
 
 from dataclasses import dataclass
 import math
-import struct
 
 ARM_JOINT = 'arm_joint'
 PENDULUM_JOINT = 'pendulum_joint'
@@ -165,58 +164,3 @@ def joint_torques(names, effort):
 def wrap_angle(angle):
     """Return ``angle`` wrapped to [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-# Encapsulation identifiers of plain CDR (OMG DDS-XTypes 1.3, 7.6.3.1.2), the form the ROS 2
-# middlewares give a raw reader: 0x0000 big-endian, 0x0001 little-endian.
-_PLAIN_CDR = {b'\x00\x00': (struct.Struct('>I'), struct.Struct('>d')),
-              b'\x00\x01': (struct.Struct('<I'), struct.Struct('<d'))}
-
-
-def torque_from_serialized_command(buffer: bytes):
-    """
-    Return the torque of a serialized std_msgs/Float64MultiArray command, or None.
-
-    Parsed in place, without building a message: a flood of bad commands then costs the reader
-    a fraction of a microsecond each instead of a full deserialisation. CDR alignment is
-    relative to the end of the 4-byte encapsulation header. None means an encapsulation other
-    than plain CDR, which the caller deserialises with the middleware's own type support.
-
-    :raises InvalidMessage: a truncated buffer, a length other than 1, a non-finite value.
-    """
-    formats = _PLAIN_CDR.get(bytes(buffer[:2]))
-    if formats is None:
-        if len(buffer) < 4:
-            raise InvalidMessage(f'command of {len(buffer)} bytes is not a Float64MultiArray')
-        return None
-    try:
-        count, end = _data_count(buffer, formats[0])
-    except struct.error:
-        raise InvalidMessage(f'command of {len(buffer)} bytes is truncated or not a '
-                             'Float64MultiArray') from None
-    if count != 1:
-        raise InvalidMessage(f'command must be data = [u] (one torque), got {count} values')
-    if len(buffer) < end:
-        raise InvalidMessage(f'command of {len(buffer)} bytes is truncated')
-    (torque,) = formats[1].unpack_from(buffer, end - 8)
-    _finite((torque,), 'command')
-    return torque
-
-
-def _data_count(buffer, u32):
-    """Walk the layout; return (len(data), the end offset of data[0])."""
-    (dimensions,) = u32.unpack_from(buffer, 4)
-    offset = 8
-    if dimensions > len(buffer):
-        raise struct.error('more dimensions than bytes')
-    for _ in range(dimensions):
-        (label_size,) = u32.unpack_from(buffer, offset)
-        offset = _aligned(offset + 4 + label_size, 4) + 8  # label, then size and stride
-    offset += 4  # data_offset
-    (count,) = u32.unpack_from(buffer, offset)
-    return count, _aligned(offset + 4, 8) + 8
-
-
-def _aligned(offset, size):
-    """Return ``offset`` (from the buffer's start) aligned to ``size`` past the 4-byte header."""
-    return 4 + -(-(offset - 4) // size) * size

@@ -28,9 +28,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from . import qos
+from ..core.cdr import torque_from_serialized_command
 from ..core.contract import InvalidMessage, ns_from_stamp, sec_nanosec, STATE_TOPIC
 from ..core.contract import torque_from_command
-from ..core.contract import torque_from_serialized_command
 from ..core.params import ParameterError, read_yaml, require_float
 
 EXECUTORS = ('events', 'single')
@@ -308,7 +308,7 @@ def command_torque(serialized, warnings):
     """
     Return the torque of a serialized effort command (a raw reader's), or None after a warning.
 
-    Read in place (core.contract.torque_from_serialized_command): rejecting a flood's command
+    Read in place (core.cdr.torque_from_serialized_command): rejecting a flood's command
     costs 3 us instead of the 13 us of building its message first (docs/robustness.md).
     """
     try:
