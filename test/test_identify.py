@@ -311,6 +311,71 @@ def test_the_fits_motor_step_follows_the_robots_sharp_friction_at_the_records_st
     assert np.max(np.abs(angles[:, 1] - reference[:, 1])) < 0.02 * count
 
 
+def test_the_fits_motor_step_follows_the_winding_over_a_busy_drivers_long_periods():
+    """
+    Periods of 1 ms with some of 3 to 8 ms among them, as a driver's loop on a loaded host.
+
+    Through the robot's 30 ms winding the arm rings at about 370 rad/s, lightly damped: one
+    RK4 step of 5 ms damps that mode 17 % (8 ms diverges), and a fit would bend the motor's
+    constants to match. The fit's step takes substeps where a period is long. Against
+    Winding.drive at 10 us under a square wave of volts: within a tenth of the arm encoder's
+    count.
+    """
+    from furuta_ros.analysis.identification import motor_constants, motor_model
+    from furuta_ros.core import refine
+    from furuta_ros.core.motor import MotorParams, Winding
+    plant, motor = PlantParams.load('plant_armandpl.yaml'), MotorParams.load('motor_armandpl.yaml')
+    f = plant.friction
+    theta = np.r_[plant.k, f.viscous_nms_per_rad[0], f.coulomb_dynamic_nm[0],
+                  f.viscous_nms_per_rad[1], f.coulomb_dynamic_nm[1], f.coulomb_static_nm,
+                  motor_constants(motor)]
+    rng = np.random.default_rng(0)
+    periods = np.where(rng.random(400) < 0.1, rng.uniform(3e-3, 8e-3, 400), 1e-3)
+    t = np.r_[0.0, np.cumsum(periods)]
+    volts = np.where(np.sin(2.0 * math.pi * 4.0 * t[1:]) > 0.0, 3.0, -3.0)
+    assert np.max(periods) > 7e-3
+    q = refine.simulate_windows(theta, np.array([[0.0], [math.pi], [0.0], [0.0], [0.0]]),
+                                np.zeros((400, 1)), np.zeros((400, 1)), periods[:, None],
+                                f.stiction_velocity_radps, volts=volts[:, None],
+                                motor=motor_model(motor))[:, :, 0]
+    winding, x = Winding(motor), (0.0, math.pi, 0.0, 0.0)
+    reference = [x]
+    for v, h in zip(volts, periods):
+        fine = int(round(h / 1e-5))
+        for _ in range(fine):
+            x, _ = winding.drive(plant, x, v / motor.supply_v, h / fine)
+        reference.append(x)
+    reference = np.array(reference)
+    assert np.ptp(reference[:, 0]) > 0.2  # it swung
+    count = 2.0 * math.pi / 400
+    # Measured 0.021 and 0.018 counts; one RK4 step a period: 0.83 and 0.64.
+    assert np.max(np.abs(q[:, 0] - reference[:, 0])) < 0.1 * count
+    assert np.max(np.abs(q[:, 1] - reference[:, 1])) < 0.1 * count
+
+
+def test_a_windows_initial_rates_are_read_on_the_samples_own_times():
+    """
+    A window's initial state from a record with long periods: the quadratic on real times.
+
+    Angles of a 1 Hz sine (rates up to 1.9 rad/s) sampled at 1 ms with one period in ten of
+    4 ms: the Savitzky-Golay filter of an even grid reads each long period as 1 ms, and the
+    rates came out up to 1.8 rad/s wrong. A quadratic on the samples' own times: 0.003 rad/s
+    (0.0008 on an even grid, the quadratic's own error over 21 samples).
+    """
+    from furuta_ros.core import refine
+    rng = np.random.default_rng(1)
+    periods = np.where(rng.random(3000) < 0.1, 4e-3, 1e-3)
+    t = np.r_[0.0, np.cumsum(periods)]
+    q = np.column_stack([0.3 * np.sin(2.0 * math.pi * t), 0.2 * np.cos(2.0 * math.pi * t)])
+    segment = refine.Segment(t, q, np.zeros(len(t)), np.zeros(len(t)))
+    windows = refine.cut_windows([segment], 0.1)
+    starts = 10 + 100 * np.arange(windows.count)  # cut_windows: from its filter's half
+    rates = np.column_stack([0.6 * math.pi * np.cos(2.0 * math.pi * t[starts]),
+                             -0.4 * math.pi * np.sin(2.0 * math.pi * t[starts])]).T
+    assert windows.count > 20
+    assert np.max(np.abs(windows.x0[2:4] - rates)) < 0.01
+
+
 def drive_by_volts(plant, motor, law, seconds, substep_s=5e-4):
     """
     Run the robot as fake_device does, driven by a driver's duty; return what a bag holds.

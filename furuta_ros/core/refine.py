@@ -33,7 +33,6 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .identify import BASE_PARAMETERS, correlation_of, IdentificationError, physical
-from .identify import savitzky_golay
 from .plant import FrictionParams, PlantParams
 from .window_kernel import Kernel
 
@@ -58,6 +57,7 @@ DIVERGED = 1e6
 # nothing (xtol) while the cost still falls starts again from where it stopped.
 RUNS = 3
 SETTLE_PASSES = 1  # refine: Gauss-Newton passes in the windows' states before each fit
+MAX_SUBSTEPS = 64  # motor_substeps: RK4 substeps of one step at most
 # The unit of a fit coordinate that starts at 0 (or near): this share of the largest inertia
 # coordinate for an inertia, of e for a friction level.
 UNIT_FLOOR = 1e-3
@@ -212,14 +212,16 @@ def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 2
         if not 0.5 * h <= segment.h_s <= 2.0 * h:
             raise IdentificationError(f'the records are sampled at different rates '
                                       f'({1.0 / segment.h_s:.4g} and {1.0 / h:.4g} Hz)')
-        taps = [savitzky_golay(smoothing, 2, r, segment.h_s) for r in (0, 1)]
+        taps = np.linalg.pinv(np.vander(np.arange(-half, half + 1.0), 3, increasing=True))
+        uneven = np.abs(np.diff(segment.t_s) - segment.h_s) > 1e-3 * segment.h_s
         if motor is not None and segment.volts is None:
             raise IdentificationError(f'{segment.source}: no motor volts recorded; the motor '
                                       'model needs them in every record')
         n = len(segment.t_s)
         for start in range(half, n - steps - 1, steps):
-            around = segment.q[start - half:start + half + 1]
-            position, rate = (taps[r] @ around for r in (0, 1))
+            around = slice(start - half, start + half + 1)
+            position, rate = _local_quadratic(segment, around, start, taps,
+                                              uneven[start - half:start + half].any())
             x0.append(np.r_[position, rate, [0.0] * (motor.states - 4 if motor else 0)])
             # The period from sample k to k + 1 applied the effort recorded at k + 1.
             period = slice(start + 1, start + steps + 1)
@@ -234,6 +236,24 @@ def cut_windows(segments: Sequence[Segment], window_s: float, smoothing: int = 2
     return Windows(h, np.array(dt).T, np.array(x0).T, np.array(tau0).T, np.array(tau1).T,
                    np.moveaxis(np.array(q), 0, -1), np.array(volts).T if motor else None,
                    motor)
+
+
+def _local_quadratic(segment, around, centre, taps, uneven):
+    """
+    Return the angles and rates at sample ``centre`` of a quadratic fit to the samples around.
+
+    On an even grid that is the Savitzky-Golay filter (``taps``, the pseudo-inverse of the
+    grid's Vandermonde matrix); across a long period (a busy driver's loop) the fit is on the
+    samples' own times: the even filter would read a 5 ms period as 1 ms, a rate five times
+    too steep beside it.
+    """
+    q = segment.q[around]
+    if not uneven:
+        coefficients = taps @ q
+        return coefficients[0], coefficients[1] / segment.h_s
+    offsets = (segment.t_s[around] - segment.t_s[centre]) / segment.h_s
+    coefficients = np.linalg.pinv(np.vander(offsets, 3, increasing=True)) @ q
+    return coefficients[0], coefficients[1] / segment.h_s
 
 
 def base_from_coordinates(p: np.ndarray) -> np.ndarray:
@@ -296,7 +316,9 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
     angles = np.empty((steps + 1, 2, runs))
     speeds = np.empty((steps + 1, 2, runs)) if rates else None
     dt = np.broadcast_to(np.asarray(dt_s, dtype=float), tau0.shape)
-    substeps = motor_substeps(theta, float(np.max(dt)), motor) if motor is not None else 1
+    # Each step's substeps for its longest period over the runs: a busy driver's record holds
+    # a few periods of several ms among its 1 ms ones, and only those need more.
+    substeps = motor_substeps(theta, np.max(dt, axis=1), motor) if motor is not None else None
     time_constants = motor.time_constants(theta[11], theta[12]) if motor is not None else None
     q, v = x0[0:2], x0[2:4]
     m = x0[4] if x0.shape[0] > 4 else 0.0
@@ -312,26 +334,42 @@ def simulate_windows(theta: np.ndarray, x0: np.ndarray, tau0: np.ndarray, tau1: 
         if motor is None:
             q, v, trig = kernel.plant_step(q, v, tau0[k], tau1[k], dt[k], trig)
             continue
-        for _ in range(substeps):
-            q, v, m, trig = kernel.motor_step(q, v, m, volts[k], tau1[k], dt[k] / substeps,
+        for _ in range(substeps[k]):
+            q, v, m, trig = kernel.motor_step(q, v, m, volts[k], tau1[k], dt[k] / substeps[k],
                                               theta[11], theta[12], time_constants, trig)
     return (angles, speeds) if rates else angles
 
 
-def motor_substeps(theta: np.ndarray, h_s: float, motor: MotorModel) -> int:
+def motor_substeps(theta: np.ndarray, h_s, motor: MotorModel) -> np.ndarray:
     """
-    Return the RK4 substeps a motor's steady-state back-EMF needs at step ``h_s``.
+    Return the RK4 substeps the arm's fastest mode through the motor needs at steps ``h_s``.
 
-    Without a winding the back-EMF damps the arm at beta / inertia, and the arm's inertia
-    with the pendulum reacting is as low as a - c^2 / d: on the robot that rate is about
-    1400 to 2700 per s, at RK4's bound (2.78) at 1 ms. Each substep keeps h rate <= 1.
+    The arm's inertia with the pendulum reacting is as low as a - c^2 / d. Without a winding
+    the back-EMF damps it at beta / inertia: on the robot about 1400 to 2700 per s, at RK4's
+    bound (2.78) at 1 ms; each substep keeps h rate <= 1. With a winding of time constant
+    tau_e, arm and winding ring at sqrt(beta / (tau_e inertia)) (overdamped: the faster root
+    of s^2 + s / tau_e + beta / (tau_e inertia)): on the robot 370 per s at a damping ratio of
+    0.05. Each substep keeps h rate <= 1: one serves a driver's periods of 1 to 2.7 ms, more
+    the longer ones of a loaded driver's loop (one RK4 step of 5 ms loses 17 % of that mode's
+    amplitude, and at 8 ms it diverges).
+
+    :param h_s: the step, or one per step (an array): then an array of substeps per step.
     """
-    if motor.time_constant_s > 0.0:
-        return 1
     a, c, d, beta = theta[0], theta[2], theta[3], theta[12]
     with np.errstate(all='ignore'):
-        rate = np.max(beta / np.maximum(a - c * c / d, 1e-12 * a))
-    return int(min(max(np.ceil(h_s * rate), 1), 64)) if np.isfinite(rate) else 64
+        inertia = np.maximum(a - c * c / d, 1e-12 * a)
+        if motor.time_constant_s > 0.0:
+            tau_e = motor.time_constants(theta[11], beta)
+            half_trace = 0.5 / tau_e
+            stiffness = beta / (tau_e * inertia)
+            overdamped = half_trace + np.sqrt(np.maximum(half_trace ** 2 - stiffness, 0.0))
+            rate = np.max(np.where(half_trace ** 2 >= stiffness, overdamped,
+                                   np.sqrt(stiffness)))
+        else:
+            rate = np.max(beta / inertia)
+    if not np.isfinite(rate):
+        return np.full(np.shape(h_s), MAX_SUBSTEPS, dtype=int)
+    return np.clip(np.ceil(np.asarray(h_s) * rate), 1, MAX_SUBSTEPS).astype(int)
 
 
 @dataclass(frozen=True)
