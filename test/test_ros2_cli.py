@@ -613,7 +613,8 @@ def test_the_robots_excitation_launch_identifies_a_robot_it_has_not_seen(
     errors['R'] = identified['resistance_ohm']['value'] / motor['resistance_ohm'] - 1.0
     print({name: f'{100 * error:+.2f} %' for name, error in errors.items()})
     # R: -4.0 %, +1.05 % and +5.2 % in three bags on 12-24, with g and beta off together by
-    # the same share (the motor's scale, from the 2 % inertial part of the arm's torque).
+    # the same share (the motor's scale, from the 2 % inertial part of the arm's torque);
+    # -1.45, -2.00 and -1.76 % in three with the substeps of long periods (4f237b0).
     tolerances = {'a': 0.05, 'b': 0.02, 'c': 0.02, 'd': 0.02, 'Kt': 0.02, 'R': 0.08,
                   'coulomb_arm': 0.05, 'viscous_pendulum': 0.05}
     assert estimates['viscous_arm']['value'] > 0.0
