@@ -21,6 +21,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', _files('config/*.yaml')),
+        ('share/' + package_name + '/config/dds', _files('config/dds/*')),
         ('share/' + package_name + '/launch', _files('launch/*.py')),
     ],
     # Runtime dependencies are rosdep keys in package.xml on a ROS install and

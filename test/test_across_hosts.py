@@ -9,13 +9,17 @@ the default multicast, unicast peers (ROS_STATIC_PEERS) and a Fast DDS discovery
 
 import glob
 import os
+import string
 import subprocess
 import sys
 import time
 
 from furuta_ros.analysis.analyze import analyze
+from furuta_ros.analysis.bags import load_bag
+from furuta_ros.core.params import config_dir
 from furuta_ros.tools.compose import sim_graph
 from furuta_ros.tools.graph import executable, graph_environment
+import numpy as np
 import pytest
 
 from .graph_helpers import lease, next_domain
@@ -25,6 +29,10 @@ pytestmark = pytest.mark.graph
 
 DISCOVERY_MODES = ('multicast', 'static_peers', 'discovery_server')
 SERVER_PORT = 11811  # fast-discovery-server's default
+PERIOD_S = 1e-3
+# The plant starts within 2-4 s of its process here (Python, discovery): pulled after 5 s of
+# its process, the cable comes out 1-3 s into an 8 s run.
+UNPLUG_AFTER_S = 5.0
 # Which node runs where: the robot's computer, the laptop, a logging machine.
 PLACEMENT = {'plant_simulator': 'robot', 'controller': 'laptop',
              'disturbance_injector': 'laptop', 'recorder': 'logger'}
@@ -44,23 +52,36 @@ def hosts():
 
 
 def discovery_environment(mode, hosts, domain_id, log_dir):
-    """Return the nodes' environment for ``mode``; start a discovery server where it needs one."""
+    """
+    Return the nodes' environment for ``mode``: config/dds/<mode>.env, as a user sources it.
+
+    The robot's and the laptop's addresses are the env files' FURUTA_ROBOT_IP and
+    FURUTA_LAPTOP_IP; the logger is in none of them. A discovery server is started on the
+    robot, as the file's comment says.
+    """
     env = graph_environment(domain_id)
-    if mode == 'multicast':
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
-    elif mode == 'static_peers':
-        # LOCALHOST plus the peers: discovery goes to the listed addresses only, unicast.
-        env['ROS_STATIC_PEERS'] = ';'.join(hosts.addresses.values())
-    else:
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'  # the server's, untouched
-        server = f'{hosts.addresses["robot"]}:{SERVER_PORT}'
-        env['ROS_DISCOVERY_SERVER'] = server
+    addresses = {'FURUTA_ROBOT_IP': hosts.addresses['robot'],
+                 'FURUTA_LAPTOP_IP': hosts.addresses['laptop']}
+    env.update(read_env_file(os.path.join(config_dir(), 'dds', f'{mode}.env'), addresses))
+    if mode == 'discovery_server':
         log = open(os.path.join(log_dir, 'discovery_server.log'), 'w', encoding='utf-8')
         hosts.popen('robot', [discovery_server(), '-i', '0', '-l', hosts.addresses['robot'],
                               '-p', str(SERVER_PORT)], env=server_environment(),
                     stdout=log, stderr=subprocess.STDOUT)
         time.sleep(1.0)
     return env
+
+
+def read_env_file(path, variables):
+    """Return the ``export NAME=VALUE`` lines of ``path`` with ``variables`` substituted."""
+    exported = {}
+    with open(path, encoding='utf-8') as handle:
+        for line in handle:
+            line = line.strip()
+            if line.startswith('export '):
+                name, value = line[len('export '):].split('=', 1)
+                exported[name] = string.Template(value.strip('"')).substitute(variables)
+    return exported
 
 
 def discovery_server():
@@ -77,14 +98,20 @@ def server_environment():
     return env
 
 
-def run_across(hosts, specs, env, log_dir, timeout_s=120.0):
-    """Start each node on its host, the plant last; wait for the plant and the recorder."""
+def run_across(hosts, specs, env, log_dir, timeout_s=120.0, meanwhile=None):
+    """
+    Start each node on its host, the plant last; wait for the plant and the recorder.
+
+    ``meanwhile(plant process)``, if given, runs once the plant has started.
+    """
     started = {}
     for spec in sorted(specs, key=lambda spec: spec.name == 'plant_simulator'):
         log = open(os.path.join(log_dir, f'{spec.name}.log'), 'w', encoding='utf-8')
         started[spec.name] = hosts.popen(
             PLACEMENT[spec.name], executable(spec.name) + spec.ros_arguments(log_dir), env=env,
             stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    if meanwhile is not None:
+        meanwhile(started['plant_simulator'])
     deadline = time.monotonic() + timeout_s
     for name in ('plant_simulator', 'recorder'):  # the recorder closes its bag once idle
         while started[name].poll() is None and time.monotonic() < deadline:
@@ -117,3 +144,62 @@ def test_a_lockstep_run_across_three_hosts_equals_the_offline_simulator(hosts, m
     (row,) = analyze(str(bag), str(tmp_path / 'analysis'), figures=False)
     assert row['messages']['/joint_states'] == 2001, row['messages']
     assert row['max_deviation_from_offline_rad'] < 1e-9, row
+
+
+def realtime_run(hosts, tmp_path, duration_s, meanwhile=None):
+    """
+    Run the nominal scenario in realtime across the hosts (multicast).
+
+    Return the bag, its BagRun and the parameters the plant ran with.
+    """
+    log_dir, bag = str(tmp_path / 'logs'), tmp_path / 'bag'
+    os.makedirs(log_dir)
+    specs = sim_graph('nominal', mode='realtime', duration_s=duration_s, record=str(bag))
+    with lease(next_domain()) as held:
+        env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
+        codes = run_across(hosts, specs, env, log_dir, meanwhile=meanwhile)
+    assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (
+        codes, log_of(log_dir, 'plant_simulator')[-2000:], log_of(log_dir, 'recorder')[-2000:])
+    plant = next(spec for spec in specs if spec.name == 'plant_simulator')
+    return bag, load_bag(str(bag)), plant.parameters()
+
+
+@pytest.mark.realtime
+def test_a_realtime_run_across_three_hosts_balances(hosts, tmp_path):
+    """5 s at 1 kHz across the hosts, from 30 deg: balanced, every state in the bag."""
+    bag, run, _ = realtime_run(hosts, tmp_path, 5.0)
+    (row,) = analyze(str(bag), str(tmp_path / 'analysis'), figures=False)
+    assert not row['fell'], row
+    assert len(run.t) == 5001 and np.max(np.abs(run.state[-1000:, 1])) < 0.1
+    assert np.mean(run.applied[1:, 0] != 0.0) > 0.99  # the commands crossed, period by period
+
+
+@pytest.mark.realtime
+def test_unplugging_the_controllers_host_zeroes_the_torque_within_the_watchdog(
+        hosts, tmp_path):
+    """
+    The laptop's cable pulled during a realtime run: the plant, on robot, holds zero torque.
+
+    The plant's watchdog (config/plant_simulator.yaml ``command_timeout_s``) zeroes the torque
+    once no command is fresher than it; the recorder, on logger, still reads the robot. The
+    stamps are the robot's clock, and these hosts share one: the moment of the unplug is on
+    the same time axis.
+    """
+    unplugged = []
+
+    def unplug_later(plant):
+        time.sleep(UNPLUG_AFTER_S)
+        unplugged.append(time.time_ns())
+        hosts.link('laptop', up=False)  # an ip process: the cable is out once it returns
+        unplugged.append(time.time_ns())
+
+    _, run, plant = realtime_run(hosts, tmp_path, 8.0, meanwhile=unplug_later)
+    watchdog_s = plant['command_timeout_s']
+    stamps_ns = run.start_ns + np.round(run.t * 1e9).astype(np.int64)
+    before = stamps_ns < unplugged[0]
+    assert np.sum(before) > 1000, 'the cable was pulled before the run had gone on for 1 s'
+    assert np.mean(run.applied[1:][before[1:], 0] != 0.0) > 0.99  # it was controlled
+    # state k holds the torque of the period that ended at it: one period of slack.
+    late = stamps_ns > unplugged[1] + int((watchdog_s + 2 * PERIOD_S) * 1e9)
+    assert np.sum(late) > 1000 and np.all(run.applied[late, 0] == 0.0), (
+        (unplugged[1] - unplugged[0]) * 1e-6, run.applied[late, 0][:20])
