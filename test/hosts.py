@@ -99,6 +99,11 @@ class Hosts:
         """Plug (``up``) or unplug host ``name``'s cable at the switch."""
         _ip('-n', self._switch, 'link', 'set', f'{self._cables[name]}p', 'up' if up else 'down')
 
+    def interfaces_down(self, name):
+        """Take every interface of host ``name`` down, its loopback included: no IP at all."""
+        for interface in ('eth0', 'lo'):
+            _ip('-n', self._namespaces[name], 'link', 'set', interface, 'down')
+
     def _remove(self):
         for process in self._processes:
             _stop(process)

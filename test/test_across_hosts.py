@@ -203,3 +203,66 @@ def test_unplugging_the_controllers_host_zeroes_the_torque_within_the_watchdog(
     late = stamps_ns > unplugged[1] + int((watchdog_s + 2 * PERIOD_S) * 1e9)
     assert np.sum(late) > 1000 and np.all(run.applied[late, 0] == 0.0), (
         (unplugged[1] - unplugged[0]) * 1e-6, run.applied[late, 0][:20])
+
+
+# A talker and a listener for the transport test: the listener prints the wall-clock time of
+# each arrival; the host loses its interfaces CUT_S after they start.
+CUT_S = 4.0
+TALKER = """
+import sys, time, rclpy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node('talker')
+publisher = node.create_publisher(String, sys.argv[1], 10)
+start = time.monotonic()
+while time.monotonic() - start < float(sys.argv[2]):
+    publisher.publish(String(data='x'))
+    rclpy.spin_once(node, timeout_sec=0.01)
+"""
+LISTENER = """
+import sys, time, rclpy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node('listener')
+arrived = []
+node.create_subscription(String, sys.argv[1], lambda _: arrived.append(time.time()), 10)
+start = time.monotonic()
+while time.monotonic() - start < float(sys.argv[2]):
+    rclpy.spin_once(node, timeout_sec=0.01)
+print(' '.join(repr(t) for t in arrived))
+"""
+
+
+def test_the_udp_only_profile_takes_shared_memory_out_of_one_host(hosts, tmp_path):
+    """
+    config/dds/udp_only.xml: on one host with every interface down, nothing gets through.
+
+    A talker and a listener on one host, once with Fast DDS's default transports and once
+    with the profile (FASTRTPS_DEFAULT_PROFILES_FILE), each pair on a host of its own. When
+    the host's interfaces go down the default pair goes on over shared memory; the profile's
+    pair, over UDP alone, stops: so Fast DDS reads the file and applies it. With the
+    discovery range LOCALHOST the profile's pair went on too (measured 2026-12-24).
+    """
+    profile = os.path.join(config_dir(), 'dds', 'udp_only.xml')
+    listeners = {}
+    with lease(next_domain()) as held:
+        for host, extra in (('robot', {}),
+                            ('laptop', {'FASTRTPS_DEFAULT_PROFILES_FILE': profile})):
+            # SUBNET, as multicast.env: with LOCALHOST shared memory stayed in use.
+            env = {**graph_environment(held.domain_id), **extra,
+                   'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+            topic = f'chatter_{host}'
+            hosts.popen(host, [sys.executable, '-c', TALKER, topic, str(CUT_S + 4.0)], env=env)
+            listeners[host] = hosts.popen(
+                host, [sys.executable, '-c', LISTENER, topic, str(CUT_S + 3.0)],
+                env=env, stdout=subprocess.PIPE, text=True)
+        time.sleep(CUT_S)
+        for host in listeners:
+            hosts.interfaces_down(host)
+        cut = time.time()
+        arrivals = {host: np.array([float(t) for t in listener.communicate(timeout=60)[0].split()])
+                    for host, listener in listeners.items()}
+    counts = {host: (int(np.sum(t < cut)), int(np.sum(t > cut + 0.5)))
+              for host, t in arrivals.items()}
+    assert counts['robot'][0] > 50 and counts['robot'][1] > 50, counts  # shared memory
+    assert counts['laptop'][0] > 50 and counts['laptop'][1] == 0, counts  # UDP only
