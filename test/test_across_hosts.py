@@ -9,6 +9,7 @@ the default multicast, unicast peers (ROS_STATIC_PEERS) and a Fast DDS discovery
 
 import glob
 import os
+import signal
 import string
 import subprocess
 import sys
@@ -17,7 +18,7 @@ import time
 from furuta_ros.analysis.analyze import analyze
 from furuta_ros.analysis.bags import load_bag
 from furuta_ros.core.params import config_dir
-from furuta_ros.tools.compose import sim_graph
+from furuta_ros.tools.compose import hardware_graph, sim_graph
 from furuta_ros.tools.graph import executable, graph_environment
 import numpy as np
 import pytest
@@ -33,9 +34,12 @@ PERIOD_S = 1e-3
 # The plant starts within 2-4 s of its process here (Python, discovery): pulled after 5 s of
 # its process, the cable comes out 1-3 s into an 8 s run.
 UNPLUG_AFTER_S = 5.0
+# The robot's graph: the driver configures and activates, the gate opens once the pendulum
+# hangs still, then the excitation drives the arm; pulled 10 s after the start.
+DRIVER_UNPLUG_AFTER_S = 10.0
 # Which node runs where: the robot's computer, the laptop, a logging machine.
-PLACEMENT = {'plant_simulator': 'robot', 'controller': 'laptop',
-             'disturbance_injector': 'laptop', 'recorder': 'logger'}
+PLACEMENT = {'plant_simulator': 'robot', 'fake_device': 'robot', 'hardware_driver': 'robot',
+             'controller': 'laptop', 'disturbance_injector': 'laptop', 'recorder': 'logger'}
 
 
 @pytest.fixture
@@ -266,3 +270,45 @@ def test_the_udp_only_profile_takes_shared_memory_out_of_one_host(hosts, tmp_pat
               for host, t in arrivals.items()}
     assert counts['robot'][0] > 50 and counts['robot'][1] > 50, counts  # shared memory
     assert counts['laptop'][0] > 50 and counts['laptop'][1] == 0, counts  # UDP only
+
+
+@pytest.mark.realtime
+def test_unplugging_the_laptop_stops_the_robots_motor_within_the_drivers_watchdog(
+        hosts, tmp_path):
+    """
+    fake_device and hardware_driver on robot, the controller on laptop, the recorder on logger.
+
+    The robot's excitation (config/excitation_armandpl.yaml: the arm driven, the pendulum
+    hanging) through the graph; the laptop's cable pulled: the driver's command watchdog
+    (``command_timeout_s``) holds zero torque from then on, and the logger records it.
+    """
+    log_dir, bag = str(tmp_path / 'logs'), tmp_path / 'bag'
+    os.makedirs(log_dir)
+    specs = hardware_graph(port=str(tmp_path / 'ttyFURUTA'), fake=True, record=str(bag),
+                           params_files=('excitation_armandpl.yaml',))
+    driver = next(spec for spec in specs if spec.name == 'hardware_driver').parameters()
+    started, unplugged = {}, []
+    with lease(next_domain()) as held:
+        env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
+        for spec in specs:  # recorder, fake_device, controller, driver: the driver last
+            log = open(os.path.join(log_dir, f'{spec.name}.log'), 'w', encoding='utf-8')
+            started[spec.name] = hosts.popen(
+                PLACEMENT[spec.name], executable(spec.name) + spec.ros_arguments(log_dir),
+                env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        time.sleep(DRIVER_UNPLUG_AFTER_S)
+        unplugged.append(time.time_ns())
+        hosts.link('laptop', up=False)
+        unplugged.append(time.time_ns())
+        time.sleep(2.0)
+        for name in ('hardware_driver', 'fake_device', 'controller', 'recorder'):
+            started[name].send_signal(signal.SIGINT)
+            started[name].wait(timeout=20)
+    assert started['recorder'].returncode == 0, log_of(log_dir, 'recorder')[-2000:]
+    run = load_bag(str(bag))
+    stamps_ns = run.start_ns + np.round(run.t * 1e9).astype(np.int64)
+    driven = (stamps_ns > unplugged[0] - 2_000_000_000) & (stamps_ns < unplugged[0])
+    assert np.sum(driven) > 1000, (np.sum(driven), log_of(log_dir, 'hardware_driver')[-2000:])
+    assert np.mean(run.applied[driven, 0] != 0.0) > 0.3  # the excitation's drive, 3 s in 4
+    late = stamps_ns > unplugged[1] + int((driver['command_timeout_s'] + 0.01) * 1e9)
+    assert np.sum(late) > 1000 and np.all(run.applied[late, 0] == 0.0), (
+        run.applied[late, 0][:20])
