@@ -209,17 +209,17 @@ def test_unplugging_the_controllers_host_zeroes_the_torque_within_the_watchdog(
         (unplugged[1] - unplugged[0]) * 1e-6, run.applied[late, 0][:20])
 
 
-# A talker and a listener for the transport test: the listener prints the wall-clock time of
-# each arrival; the host loses its interfaces CUT_S after they start.
-CUT_S = 4.0
+# A talker and a listener for the transport test. The listener says 'ready' at its first
+# message (or 'never' after 60 s), goes on LISTEN_S more, then prints the wall-clock time of
+# each arrival; the test takes the host's interfaces down CUT_AFTER_S after the 'ready'.
+LISTEN_S, CUT_AFTER_S = 4.0, 1.0
 TALKER = """
 import sys, time, rclpy
 from std_msgs.msg import String
 rclpy.init()
 node = rclpy.create_node('talker')
 publisher = node.create_publisher(String, sys.argv[1], 10)
-start = time.monotonic()
-while time.monotonic() - start < float(sys.argv[2]):
+while rclpy.ok():
     publisher.publish(String(data='x'))
     rclpy.spin_once(node, timeout_sec=0.01)
 """
@@ -230,6 +230,10 @@ rclpy.init()
 node = rclpy.create_node('listener')
 arrived = []
 node.create_subscription(String, sys.argv[1], lambda _: arrived.append(time.time()), 10)
+start = time.monotonic()
+while not arrived and time.monotonic() - start < 60.0:
+    rclpy.spin_once(node, timeout_sec=0.01)
+print('ready' if arrived else 'never', flush=True)
 start = time.monotonic()
 while time.monotonic() - start < float(sys.argv[2]):
     rclpy.spin_once(node, timeout_sec=0.01)
@@ -256,11 +260,13 @@ def test_the_udp_only_profile_takes_shared_memory_out_of_one_host(hosts, tmp_pat
             env = {**graph_environment(held.domain_id), **extra,
                    'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
             topic = f'chatter_{host}'
-            hosts.popen(host, [sys.executable, '-c', TALKER, topic, str(CUT_S + 4.0)], env=env)
+            hosts.popen(host, [sys.executable, '-c', TALKER, topic], env=env)
             listeners[host] = hosts.popen(
-                host, [sys.executable, '-c', LISTENER, topic, str(CUT_S + 3.0)],
+                host, [sys.executable, '-c', LISTENER, topic, str(LISTEN_S)],
                 env=env, stdout=subprocess.PIPE, text=True)
-        time.sleep(CUT_S)
+        heard = {host: listener.stdout.readline().strip() for host, listener in listeners.items()}
+        assert heard == {'robot': 'ready', 'laptop': 'ready'}, heard  # matched, both pairs
+        time.sleep(CUT_AFTER_S)
         for host in listeners:
             hosts.interfaces_down(host)
         cut = time.time()
