@@ -9,10 +9,12 @@ the default multicast, unicast peers (ROS_STATIC_PEERS) and a Fast DDS discovery
 
 import glob
 import os
+import shutil
 import signal
 import string
 import subprocess
 import sys
+import tempfile
 import time
 
 from furuta_ros.analysis.analyze import analyze
@@ -318,3 +320,52 @@ def test_unplugging_the_laptop_stops_the_robots_motor_within_the_drivers_watchdo
     late = stamps_ns > unplugged[1] + int((driver['command_timeout_s'] + 0.01) * 1e9)
     assert np.sum(late) > 1000 and np.all(run.applied[late, 0] == 0.0), (
         run.applied[late, 0][:20])
+
+
+def running(pid):
+    """Return whether process ``pid`` runs (a zombie no init has reaped yet does not)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as handle:
+            return handle.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def test_the_hosts_are_removed_with_what_ran_in_them_when_a_test_fails():
+    """A failure inside ``with Hosts(...)``: its processes and its namespaces are gone after."""
+    try:
+        Hosts('probe').__enter__().__exit__(None, None, None)
+    except HostsUnavailable as error:
+        pytest.skip(str(error))
+    with pytest.raises(RuntimeError):
+        with Hosts('x', 'y') as made:
+            sleeper = made.popen('x', ['sleep', '600'])
+            detached = 'sleep 600 > /dev/null 2>&1 & echo $!'  # not a child of this test
+            stray = subprocess.run(made.command('y', ['sh', '-c', detached]),
+                                   capture_output=True, text=True, check=True, timeout=10).stdout
+            names = list(made._namespaces.values()) + [made._switch]
+            raise RuntimeError('the test failed')
+    assert sleeper.poll() is not None  # started by the test: stopped
+    assert not running(int(stray))  # left behind in a host: killed with it
+    listed = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+    assert not any(name in listed for name in names), listed
+
+
+def test_without_the_right_to_make_namespaces_the_reason_is_one_line(tmp_path):
+    """As an unprivileged user (nobody) Hosts refuses with why; the tests skip with it."""
+    setpriv, python = shutil.which('setpriv'), '/usr/bin/python3'
+    if os.geteuid() != 0 or setpriv is None or not os.access(python, os.X_OK):
+        pytest.skip('needs root, setpriv and /usr/bin/python3 to become nobody')
+    readable = tempfile.mkdtemp()
+    os.chmod(readable, 0o755)
+    shutil.copy(os.path.join(os.path.dirname(__file__), 'hosts.py'), readable)
+    script = ('import sys; sys.path.insert(0, sys.argv[1]); import hosts\n'
+              'try:\n    hosts.Hosts("a").__enter__()\n'
+              'except hosts.HostsUnavailable as error:\n    print(error)\n')
+    done = subprocess.run([setpriv, '--reuid=65534', '--regid=65534', '--clear-groups',
+                           python, '-c', script, readable], capture_output=True, text=True,
+                          timeout=30, cwd=readable)
+    shutil.rmtree(readable)
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('cannot create network namespaces: '), (
+        done.stdout, done.stderr)
