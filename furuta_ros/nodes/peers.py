@@ -32,6 +32,11 @@ class PeerConflict(RuntimeError):
     """Another node already publishes on a topic this node must be alone on."""
 
 
+# How rmw names the node of an endpoint whose node is not known yet (rmw_dds_common's graph
+# cache: _NODE_NAMESPACE_UNKNOWN_ and _NODE_NAME_UNKNOWN_).
+UNNAMED = '_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_'
+
+
 class SolePublisher:
     """
     Watch that ``node`` is the only publisher of ``topic``, or one of ``allowed + 1``.
@@ -54,6 +59,11 @@ class SolePublisher:
         for _ in range(self.own):  # this node's own writers; a namesake's remain listed
             if me in names:
                 names.remove(me)
+            elif UNNAMED in names:
+                # The graph lists a writer before the node it belongs to is known, our own
+                # included just after start: an unnamed one stands for ours. Another plant
+                # gets its name a moment later, and check() reports it then.
+                names.remove(UNNAMED)
         return names
 
     def check(self):
