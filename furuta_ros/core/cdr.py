@@ -35,6 +35,14 @@ def _padding(offset, size):
     return -(offset - _HEADER_SIZE) % size
 
 
+def _byte_order(buffer, what, type_name):
+    """Return the struct byte order of a plain CDR buffer, None for another encapsulation."""
+    order = _BYTE_ORDERS.get(bytes(buffer[:2]))
+    if order is None and len(buffer) < _HEADER_SIZE:
+        raise InvalidMessage(f'{what} of {len(buffer)} bytes is not a {type_name}')
+    return order
+
+
 def _string(text):
     data = text.encode('utf-8') + b'\x00'
     return struct.pack('<I', len(data)) + data
@@ -158,10 +166,8 @@ def read_joint_state(buffer: bytes):
 
     :raises InvalidMessage: a truncated buffer or one that is not a JointState.
     """
-    order = _BYTE_ORDERS.get(bytes(buffer[:2]))
+    order = _byte_order(buffer, 'joint_states', 'JointState')
     if order is None:
-        if len(buffer) < _HEADER_SIZE:
-            raise InvalidMessage(f'joint_states of {len(buffer)} bytes is not a JointState')
         return None
     try:
         return _Reader(buffer, order).joint_state()
@@ -226,10 +232,8 @@ def torque_from_serialized_command(buffer: bytes):
 
     :raises InvalidMessage: a truncated buffer, a length other than 1, a non-finite value.
     """
-    order = _BYTE_ORDERS.get(bytes(buffer[:2]))
+    order = _byte_order(buffer, 'command', 'Float64MultiArray')
     if order is None:
-        if len(buffer) < _HEADER_SIZE:
-            raise InvalidMessage(f'command of {len(buffer)} bytes is not a Float64MultiArray')
         return None
     try:
         count, end = _data_count(buffer, _UINT32[order])
