@@ -45,6 +45,7 @@ setup(
             'hardware_driver = furuta_ros.nodes.hardware_driver:main',
             'fake_device = furuta_ros.nodes.fake_device:main',
             'arm_reference = furuta_ros.nodes.arm_reference:main',
+            'container = furuta_ros.nodes.container:main',
         ],
     },
 )

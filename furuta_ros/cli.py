@@ -160,8 +160,13 @@ def build_parser():
         'run', help='run a scenario through the ROS 2 node graph (one process per node)',
         description='Start controller, disturbance_injector and plant_simulator as separate '
                     'processes on a private ROS domain, supervise them, stop them at the end '
-                    '(or on Ctrl-C) and report the outcome.')
-    run.add_argument('scenario', help='nominal, disturbed (config/scenario_*.yaml) or a path')
+                    '(or on Ctrl-C) and report the outcome. Several scenarios run one after '
+                    'another through the same processes (component containers), each from '
+                    'a fresh start.')
+    run.add_argument('scenario', nargs='+',
+                     help='nominal, disturbed (config/scenario_*.yaml) or a path; several: '
+                          'one run each, --out and --record then name directories holding '
+                          'one per run (<k>_<scenario>)')
     run.add_argument('--controller', default='dual_ann',
                      help='dual_ann, sign, shl, moreno, sicard or lqr')
     run.add_argument('--mode', choices=['realtime', 'lockstep'], default='realtime')

@@ -14,7 +14,7 @@ pytestmark = [pytest.mark.package, pytest.mark.xdist_group('package_layout')]
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXECUTABLES = ('plant_simulator', 'controller', 'disturbance_injector', 'recorder', 'replayer',
-               'hardware_driver', 'fake_device', 'arm_reference', 'furuta-ros')
+               'hardware_driver', 'fake_device', 'arm_reference', 'container', 'furuta-ros')
 
 
 def _colcon():

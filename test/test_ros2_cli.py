@@ -34,7 +34,7 @@ from .ros2_tools import unclean_lines
 # One xdist worker for the module: its module-scoped fixture is built once.
 pytestmark = [pytest.mark.package, pytest.mark.xdist_group('ros2_cli')]
 
-EXECUTABLES = ('arm_reference', 'controller', 'disturbance_injector', 'fake_device',
+EXECUTABLES = ('arm_reference', 'container', 'controller', 'disturbance_injector', 'fake_device',
                'furuta-ros', 'hardware_driver', 'plant_simulator', 'recorder', 'replayer')
 LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -264,6 +264,83 @@ def test_sim_launch_arguments_take_effect_then_ctrl_c(domain_env, commands, tmp_
     _reset_succeeds(env, '/controller/reset', '/plant_simulator/reset')
     log = _ctrl_c_ends_cleanly(launch)
     assert '[recorder]: closed' in log and (bag / 'metadata.yaml').is_file()
+
+
+def _component(env, *args, timeout_s=60.0):
+    """``ros2 component ARGS``, again while the CLI has not yet seen the container (item 10)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        out = ros2(env, 'component', *args)
+        if 'Unable to find container' not in out.stdout + out.stderr or (
+                time.monotonic() > deadline):
+            return out
+        time.sleep(0.5)
+
+
+def test_ros2_component_loads_lists_and_unloads_nodes_in_the_container(domain_env, commands):
+    """The container under ``ros2 run``, driven by ``ros2 component`` as a container is."""
+    env, _ = domain_env
+    container = commands('ros2', 'run', 'furuta_ros', 'container', '--ros-args', '-r',
+                         '__node:=furuta_container', env=env, name='container')
+    _wait_for_node(env, '/furuta_container')
+    out = _component(env, 'load', '/furuta_container', 'furuta_ros',
+                     'furuta_ros::ControllerNode', '-p', 'controller_type:=lqr')
+    assert ("Loaded component 1 into '/furuta_container' container node as '/controller'"
+            in out.stdout), out.stdout + out.stderr
+    assert _param(env, '/controller', 'controller_type') == 'lqr'
+    listed = _component(env, 'list', '/furuta_container')
+    assert listed.stdout.split() == ['1', '/controller'], listed.stdout
+    # Refusals carry the node's one line (the CLI capitalises the message's first letter).
+    unknown = _component(env, 'load', '/furuta_container', 'furuta_ros', 'furuta_ros::Nope')
+    assert 'unknown plugin' in unknown.stderr.lower() and unknown.returncode != 0, unknown
+    bad = _component(env, 'load', '/furuta_container', 'furuta_ros',
+                     'furuta_ros::PlantSimulator', '-p', 'rate_hz:=-5.0')
+    assert 'rate_hz' in bad.stderr and bad.returncode != 0, bad.stdout + bad.stderr
+    out = _component(env, 'unload', '/furuta_container', '1')
+    assert "Unloaded component 1 from '/furuta_container'" in out.stdout, out.stdout + out.stderr
+    assert _component(env, 'list', '/furuta_container').stdout.split() == []
+    container.interrupt(signal.SIGINT)
+    assert container.wait(10.0) == 0, container.output()
+    log = container.output()
+    assert unclean_lines(log) == [], log
+    assert 'unloaded /controller (uid 1): exit 0' in log and 'done: published=' in log
+
+
+COMPOSED_LAUNCH = """
+from launch import LaunchDescription
+from launch_ros.actions import ComposableNodeContainer
+from launch_ros.descriptions import ComposableNode
+
+
+def generate_launch_description():
+    nodes = [ComposableNode(package='furuta_ros', plugin='furuta_ros::ControllerNode',
+                            name='controller', parameters=[{'controller_type': 'lqr'}]),
+             ComposableNode(package='furuta_ros', plugin='furuta_ros::PlantSimulator',
+                            name='plant_simulator',
+                            parameters=[{'mode': 'lockstep', 'duration_s': 1.0}])]
+    return LaunchDescription([ComposableNodeContainer(
+        name='furuta_container', namespace='', package='furuta_ros', executable='container',
+        composable_node_descriptions=nodes)])
+"""
+
+
+def test_launch_ros_composes_plant_and_controller_into_one_container(
+        domain_env, commands, tmp_path):
+    """launch_ros's ComposableNodeContainer: both nodes in one process, lockstep, served."""
+    env, _ = domain_env
+    path = tmp_path / 'composed.launch.py'
+    path.write_text(COMPOSED_LAUNCH)
+    launch = commands('ros2', 'launch', str(path), env=env, name='launch')
+    deadline = time.monotonic() + 120.0
+    while 'unloaded /plant_simulator' not in launch.output() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    log = launch.output()
+    assert "Loaded node '/controller'" in log and "Loaded node '/plant_simulator'" in log, log
+    done = [line for line in log.splitlines() if '[plant_simulator]: done:' in line]
+    assert done and 'periods=1000,' in done[0] and 'served_fraction=1,' in done[0], log
+    assert 'unloaded /plant_simulator (uid 2): exit 0' in log
+    log = _ctrl_c_ends_cleanly(launch)
+    assert 'unloaded /controller (uid 1): exit 0' in log
 
 
 def _lifecycle_set(env, commands, peer, transition):

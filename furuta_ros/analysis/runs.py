@@ -47,46 +47,55 @@ def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + 
     """
     Run Tables 2 and 3 of ``reading`` through the ROS 2 graph (one process per node).
 
+    The processes start once for all the runs (tools/session.py).
+
     :param modes: ``lockstep`` and/or ``realtime``.
     :return: rows (``table`` = graph_<mode>, the offline schema plus the graph's own fields).
     """
-    from ..tools.run import lost_messages, published_counts, run_scenario  # rclpy: on use
-    rows = []
+    from ..tools.session import GraphSession  # rclpy: on use
     jobs = [(mode, table, scenario, controller) for mode in modes
             for table, scenario in GRAPH_SCENARIOS for controller in controllers]
-    for index, (mode, table, scenario, controller) in enumerate(jobs, 1):
-        tic = time.perf_counter()
-        log_dir = os.path.join(out_dir, 'graph_logs', f'{mode}_{scenario}_{controller}')
-        bag = os.path.join(out_dir, 'bags', f'{mode}_{scenario}_{controller}')
-        shutil.rmtree(bag, ignore_errors=True)  # a previous demo's bag in this output dir
-        run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir,
-                           record=bag)
-        # The table's numbers come from the bag, through the same analysis `furuta-ros
-        # analyze` runs; the supervisor's own collection cross-checks the count.
-        recorded = load_bag(bag)
-        fell, fall_time, metrics = run_metrics(recorded)
-        row = {'table': f'graph_{mode}', 'of_table': table, 'scenario': scenario,
-               'reading': reading, 'controller': controller, 'hidden_neurons': None,
-               'init': None, 'friction': False, **metrics, 'fell': fell,
-               'fall_time_s': fall_time, 'bag': bag, 'bag_messages': recorded.counts,
-               'published': published_counts(run.graph.logs),
-               'states': run.states, 'commands': run.commands,
-               'missing_periods': run.missing_periods,
-               'exit_codes': {k: int(v) for k, v in run.exit_codes.items()},
-               'max_deviation_from_offline_rad': _deviation(run, table, controller, reading),
-               'served_fraction': run.plant_summary.get('served_fraction'),
-               'latency_p50_s': run.plant_summary.get('latency_p50_s'),
-               'loop_rate_hz': run.plant_summary.get('rate_hz')}
-        row['lost'] = lost_messages(recorded.counts, row['published'])
-        rows.append(row)
-        outcome = f'fell at {row["fall_time_s"]:.3f} s' if row['fell'] else (
-            f'rms {row["rms_e1_deg"]:.3f} deg')
-        if row['lost'] or not row['published']:
-            outcome += f' LOST {row["lost"] or "(no published counts)"}'
-        stream.write(f'[graph {index:2d}/{len(jobs)}] {mode} {scenario} {reading} '
-                     f'{controller:<10} {outcome:<20} {time.perf_counter() - tic:5.1f} s\n')
-        stream.flush()
-    return rows
+    # One graph for all the runs: the nodes' processes start once (tools/session.py).
+    with GraphSession(log_dir=os.path.join(out_dir, 'graph_logs', 'containers')) as session:
+        return [_graph_run(session, job, index, len(jobs), reading, out_dir, stream)
+                for index, job in enumerate(jobs, 1)]
+
+
+def _graph_run(session, job, index, count, reading, out_dir, stream):
+    """Run one of graph_runs' jobs in ``session``; return its row."""
+    from ..tools.run import lost_messages, published_counts, run_scenario  # rclpy: on use
+    mode, table, scenario, controller = job
+    tic = time.perf_counter()
+    log_dir = os.path.join(out_dir, 'graph_logs', f'{mode}_{scenario}_{controller}')
+    bag = os.path.join(out_dir, 'bags', f'{mode}_{scenario}_{controller}')
+    shutil.rmtree(bag, ignore_errors=True)  # a previous demo's bag in this output dir
+    run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir,
+                       record=bag, session=session)
+    # The table's numbers come from the bag, through the same analysis `furuta-ros
+    # analyze` runs; the supervisor's own collection cross-checks the count.
+    recorded = load_bag(bag)
+    fell, fall_time, metrics = run_metrics(recorded)
+    row = {'table': f'graph_{mode}', 'of_table': table, 'scenario': scenario,
+           'reading': reading, 'controller': controller, 'hidden_neurons': None,
+           'init': None, 'friction': False, **metrics, 'fell': fell,
+           'fall_time_s': fall_time, 'bag': bag, 'bag_messages': recorded.counts,
+           'published': published_counts(run.graph.logs),
+           'states': run.states, 'commands': run.commands,
+           'missing_periods': run.missing_periods,
+           'exit_codes': {k: int(v) for k, v in run.exit_codes.items()},
+           'max_deviation_from_offline_rad': _deviation(run, table, controller, reading),
+           'served_fraction': run.plant_summary.get('served_fraction'),
+           'latency_p50_s': run.plant_summary.get('latency_p50_s'),
+           'loop_rate_hz': run.plant_summary.get('rate_hz')}
+    row['lost'] = lost_messages(recorded.counts, row['published'])
+    outcome = f'fell at {row["fall_time_s"]:.3f} s' if row['fell'] else (
+        f'rms {row["rms_e1_deg"]:.3f} deg')
+    if row['lost'] or not row['published']:
+        outcome += f' LOST {row["lost"] or "(no published counts)"}'
+    stream.write(f'[graph {index:2d}/{count}] {mode} {scenario} {reading} '
+                 f'{controller:<10} {outcome:<20} {time.perf_counter() - tic:5.1f} s\n')
+    stream.flush()
+    return row
 
 
 def _deviation(run, table, controller, reading):

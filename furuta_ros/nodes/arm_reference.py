@@ -33,8 +33,8 @@ KINDS = ('none', 'step', 'sine')
 class ArmReferenceNode(Node):
     """The arm reference node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('arm_reference')
+    def __init__(self, **node_options):
+        super().__init__('arm_reference', **node_options)
         parameters = Parameters(self)
         parameters.add_all((
             ('kind', 'sine', f'one of {", ".join(KINDS)}'),

@@ -53,7 +53,7 @@ from std_srvs.srv import Trigger
 from . import qos
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .plant_simulator import PEER_CHECK_S
-from .runtime import deserialized, Parameters, run_node, ThrottledWarnings
+from .runtime import deserialized, Parameters, run_node, ThrottledWarnings, wait_for_acks
 from ..core.cdr import Float64ArrayWriter, joint_state_fields, JointStateLayout
 from ..core.contract import COMMAND_TOPIC, DIAGNOSTICS_TOPIC, InvalidMessage, JOINT_NAMES
 from ..core.contract import ns_from_stamp, REFERENCE_TOPIC, state_from_joint_state, STATE_TOPIC
@@ -73,8 +73,8 @@ MODES = ('balance', 'swingup', 'excitation', 'dither')
 class ControllerNode(Node):
     """The controller node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('controller')
+    def __init__(self, **node_options):
+        super().__init__('controller', **node_options)
         self._specs = {}
         values = self._declare_parameters().values()
         self.controller_type = values['controller_type']
@@ -318,6 +318,8 @@ class ControllerNode(Node):
 
     def close(self):
         """Report what this node published and rejected (runtime.run_node calls it)."""
+        # The answer to the plant's last state may still be on its way to a recorder.
+        wait_for_acks(self, [self.command_pub, self.internals_pub], timeout_s=2.0)
         self.get_logger().info(f'done: published={self.published} commands and internals, '
                                f'rejected={self.rejected} states')
 

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 from . import qos
 from .runtime import Parameters, run_node, ScheduleAhead
-from .runtime import stamp_from_ns
+from .runtime import stamp_from_ns, wait_for_acks
 from ..core import disturbance
 from ..core.contract import DISTURBANCE_TOPIC, JOINT_NAMES
 
@@ -27,8 +27,8 @@ from ..core.contract import DISTURBANCE_TOPIC, JOINT_NAMES
 class DisturbanceInjector(Node):
     """The disturbance injector node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('disturbance_injector')
+    def __init__(self, **node_options):
+        super().__init__('disturbance_injector', **node_options)
         parameters = Parameters(self)
         parameters.add_all((
             ('kind', 'pulse', f'one of {", ".join(disturbance.KINDS)}'),
@@ -65,6 +65,10 @@ class DisturbanceInjector(Node):
             self.pub.publish(msg)
             self.published += 1
             self._pending = next(self._events, None)
+
+    def close(self):
+        """Wait until the readers have the events published (runtime.run_node calls it)."""
+        wait_for_acks(self, [self.pub], timeout_s=2.0)
 
 
 def main(args=None):

@@ -61,8 +61,8 @@ IDLE_TICK_S = 0.002  # the loop turns (and the physics advances) at least this o
 class FakeDevice(Node):
     """The fake device node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('fake_device')
+    def __init__(self, **node_options):
+        super().__init__('fake_device', **node_options)
         values = self._declare_parameters().values()
         self.port = values['port']
         if not self.port:

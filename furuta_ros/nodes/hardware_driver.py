@@ -86,8 +86,8 @@ def _observer_settings(values):
 class HardwareDriver(LifecycleNode):
     """The hardware driver node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('hardware_driver')
+    def __init__(self, **node_options):
+        super().__init__('hardware_driver', **node_options)
         # rclpy 7.1's change_state service raises ("Transition is not registered") for a
         # transition the current state does not have, and the exception ends the process:
         # such a request is refused here, with its reason, and the node runs on.

@@ -70,8 +70,8 @@ PEER_CHECK_S = 0.5  # how often the graph is asked for a second publisher (200 u
 class PlantSimulator(Node):
     """The plant simulator node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('plant_simulator')
+    def __init__(self, **node_options):
+        super().__init__('plant_simulator', **node_options)
         values = self._declare_parameters().values()
         self.params = PlantParams.from_parameters(values)
         self.mode = require_choice(values, 'mode', MODES)

@@ -137,8 +137,8 @@ class _TakenHere(CallbackGroup):
 class Recorder(Node):
     """The recorder node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('recorder')
+    def __init__(self, **node_options):
+        super().__init__('recorder', **node_options)
         self._taken_here = _TakenHere()
         self.executor_kind = 'single'  # honours _TakenHere (the events executor would not)
         parameters = Parameters(self)

@@ -30,8 +30,8 @@ from ..core.params import ParameterError, require_float
 class Replayer(Node):
     """The replayer node (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('replayer')
+    def __init__(self, **node_options):
+        super().__init__('replayer', **node_options)
         parameters = Parameters(self)
         parameters.add_all((
             ('bag', '', 'bag directory or .mcap file to replay'),

@@ -48,8 +48,14 @@ STOPPING_ACK_S = 0.3  # how long a stopping node waits for its readers' acknowle
 
 
 def running(node):
-    """Return True while no stop was asked for and the node's context is up."""
-    return not STOP.is_set() and rclpy.ok(context=node.context)
+    """
+    Return True while no stop was asked for and the node's context is up.
+
+    A stop is asked for the whole process (``STOP``) or for one node (``stop_requested``,
+    set by the container that unloads it: nodes/container.py).
+    """
+    return (not STOP.is_set() and not getattr(node, 'stop_requested', False)
+            and rclpy.ok(context=node.context))
 
 
 def _on_stop_signal(_signum, _frame):

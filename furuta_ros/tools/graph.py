@@ -119,11 +119,12 @@ def graph_environment(domain_id):
 class Process:
     """A started node process whose output goes to a log file."""
 
-    def __init__(self, spec, env, log_dir):
+    def __init__(self, spec, env, log_dir, command=None, log_name=None):
         self.spec = spec
-        self.log_path = os.path.join(log_dir, f'{spec.name}.log')
+        self.log_path = os.path.join(log_dir, f'{log_name or spec.name}.log')
         self._log = open(self.log_path, 'w', encoding='utf-8')
-        command = executable(spec.name) + spec.ros_arguments(log_dir)
+        if command is None:
+            command = executable(spec.name) + spec.ros_arguments(log_dir)
         self.popen = subprocess.Popen(command, env=env, stdout=self._log,
                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                       start_new_session=True)
@@ -226,19 +227,35 @@ class _Collector:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('furuta_run_supervisor', context=self.context)
-        lossless = RECORD  # keep every sample, as the recorder does
+        self._types = (JointState, Float64MultiArray, RECORD)
+        self._subscriptions = []
+        self._clear()
+        if subscribe:
+            self.start_collecting()
+        from rclpy.experimental import EventsExecutor
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _clear(self):
         self.stamps = _Columns(1, dtype=np.int64)
         self.states = _Columns(6)  # q0, q1, dq0, dq1, effort arm, effort pendulum
         self.commands = _Columns(1)
         self.late_fall_ns = None
-        if subscribe:
-            self.node.create_subscription(JointState, STATE_TOPIC, self._on_state,
-                                          lossless)
-            self.node.create_subscription(Float64MultiArray, COMMAND_TOPIC,
-                                          self._on_command, lossless)
-        from rclpy.experimental import EventsExecutor
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+
+    def start_collecting(self):
+        """Subscribe to the states and commands, into empty columns."""
+        state_type, command_type, lossless = self._types  # every sample, as the recorder
+        self._clear()
+        self._subscriptions = [
+            self.node.create_subscription(state_type, STATE_TOPIC, self._on_state, lossless),
+            self.node.create_subscription(command_type, COMMAND_TOPIC, self._on_command,
+                                          lossless)]
+
+    def stop_collecting(self):
+        """Destroy the subscriptions: nothing of this run reaches the next one's columns."""
+        for subscription in self._subscriptions:
+            self.node.destroy_subscription(subscription)
+        self._subscriptions = []
 
     def _on_state(self, msg):
         names = list(msg.name)
@@ -347,8 +364,14 @@ def run_graph(nodes, domain_id=None, timeout_s=300.0, log_dir=None, stream=None,
         commands_seen=collector.commands.seen, late_fall_ns=collector.late_fall_ns)
 
 
-def _wait_for_peers(collector, processes, timeout_s):
-    """Wait until the started nodes' publishers are visible (or one of them has died)."""
+def _wait_for_peers(collector, processes, timeout_s, settle_s=1.5):
+    """
+    Wait until the started nodes' publishers are visible (or one of them has died).
+
+    With a recorder, then ``settle_s`` more: the time its readers take to match the writers
+    of processes just started (a session's loaded nodes, whose participants know each other
+    already, take less).
+    """
     wanted = []
     if 'controller' in processes:
         wanted.append(COMMAND_TOPIC)
@@ -363,7 +386,7 @@ def _wait_for_peers(collector, processes, timeout_s):
             if recorded:
                 # Its readers are on the graph; give the writers time to match them, so the
                 # first message of every topic is in the bag (a loaded machine is slow here).
-                collector.spin_for(1.5)
+                collector.spin_for(settle_s)
             return
         if any(p.poll() is not None for p in processes.values()):
             return

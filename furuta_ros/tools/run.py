@@ -17,7 +17,7 @@ from typing import Optional
 
 import numpy as np
 
-from .compose import MODES, plant_of, QUBE, RUN_READINGS, sim_graph
+from .compose import MODES, plant_of, QUBE, RUN_READINGS, scenario_file, sim_graph
 from .graph import run_graph
 from ..core.contract import COMMAND_TOPIC, INTERNALS_TOPIC, STATE_TOPIC
 from ..core.metrics import FALL_LIMIT_RAD, run_outcome, swingup_metrics
@@ -142,16 +142,30 @@ def lost_messages(recorded, published):
 
 def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                  reading=READINGS[0], friction=False, extra=None, stream=None, log_dir=None,
-                 domain_id=None, record=None, motor=None, params_files=(), plant_file=None):
-    """Run one scenario through the graph (recorded into ``record`` if given)."""
+                 domain_id=None, record=None, motor=None, params_files=(), plant_file=None,
+                 session=None):
+    """
+    Run one scenario through the graph (recorded into ``record`` if given).
+
+    :param session: a tools/session.py GraphSession to run it in (nodes loaded into its
+        containers); None starts a process per node, stopped at the end.
+    """
     nodes = graph_nodes(scenario, controller, mode, duration_s, reading, friction, extra,
                         record, motor, params_files, plant_file)
     plant = plant_of(nodes).parameters()
     duration = plant.get('duration_s', 10.0)
     # duration 0 runs until Ctrl-C: no deadline then.
     timeout = 60.0 + duration * (20.0 if mode == 'lockstep' else 2.0) if duration else math.inf
-    graph = run_graph(nodes, timeout_s=timeout, stream=stream, log_dir=log_dir,
-                      domain_id=domain_id)
+    if session is None:
+        graph = run_graph(nodes, timeout_s=timeout, stream=stream, log_dir=log_dir,
+                          domain_id=domain_id)
+    else:
+        graph = session.run(nodes, timeout_s=timeout, log_dir=log_dir)
+        if stream is not None:
+            for name, code in graph.exit_codes.items():
+                if code != 0:
+                    stream.write(f'{name} exited with {code}; its log:\n'
+                                 f'{graph.logs[name][-2000:]}\n')
     rate = plant.get('rate_hz', 1000.0)
     expected = int(round(duration * rate)) + 1 if duration else None
     result = outcome(graph, scenario, controller, mode, reading, expected)
@@ -168,10 +182,42 @@ def main(args):
     if args.record and os.path.exists(args.record):
         raise ParameterError(f'--record {args.record}: exists already (a bag is never '
                              'overwritten)')
-    result = run_scenario(args.scenario, args.controller, args.mode, args.duration,
-                          args.reading, args.friction, stream=sys.stderr, log_dir=args.out,
-                          record=args.record, motor=args.motor,
-                          params_files=tuple(args.params_file), plant_file=args.plant)
+    scenarios = list(args.scenario)
+    if len(scenarios) == 1:
+        result = _run_one(args, scenarios[0], args.out, args.record)
+        return _exit_code(result)
+    for scenario in scenarios:
+        scenario_file(scenario)  # an unknown one is refused before anything starts
+    if args.record:
+        os.makedirs(args.record)  # the directory of the runs' bags
+    from .session import GraphSession
+    codes = []
+    with GraphSession(log_dir=os.path.join(args.out, 'containers') if args.out else None) as (
+            session):
+        for index, scenario in enumerate(scenarios, 1):
+            name = f'{index}_{os.path.splitext(os.path.basename(scenario))[0]}'
+            out = os.path.join(args.out, name) if args.out else None
+            record = os.path.join(args.record, name) if args.record else None
+            result = _run_one(args, scenario, out, record, session)
+            codes.append(_exit_code(result))
+            if result.graph.interrupted:
+                break
+    return next((code for code in codes if code), 0)
+
+
+def _exit_code(result):
+    if result.graph.interrupted and not failures(result):
+        return 130
+    return 1 if failures(result) else 0
+
+
+def _run_one(args, scenario, out, record, session=None):
+    """Run ``scenario`` with the arguments of ``furuta-ros run``; print and write its outcome."""
+    result = run_scenario(scenario, args.controller, args.mode, args.duration,
+                          args.reading, args.friction, stream=sys.stderr, log_dir=out,
+                          record=record, motor=args.motor,
+                          params_files=tuple(args.params_file), plant_file=args.plant,
+                          session=session)
     row = result.row()
     failed = failures(result)
     if failed:
@@ -183,7 +229,7 @@ def main(args):
         status = 'not upright' if result.fell else f'upright at {upright:.3f} s'
     else:
         status = f'FELL at {result.fall_time_s:.3f} s' if result.fell else 'balanced'
-    print(f'{args.scenario} / {args.controller} / {args.mode}: {status}; {result.states} '
+    print(f'{scenario} / {args.controller} / {args.mode}: {status}; {result.states} '
           f'states, {result.commands} commands, {result.missing_periods} missing periods')
     for key in ('max_e1_5_10_deg', 'max_e1_2_10_deg', 'rms_e1_deg', 'settling_time_s',
                 'peak_u_nm', 'final_q0_deg', 'time_to_upright_s', 'swings', 'peak_torque_nm'):
@@ -192,14 +238,12 @@ def main(args):
         value = row.get(key)
         print(f'  {key:<18} {"-" if value is None else f"{value:.6g}"}')
     print(f'  exit codes: {row["exit_codes"]}')
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        with open(os.path.join(args.out, 'run.json'), 'w', encoding='utf-8') as handle:
+    if out:
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, 'run.json'), 'w', encoding='utf-8') as handle:
             json.dump(row, handle, indent=1)
         graph = result.graph
-        np.savez(os.path.join(args.out, 'states.npz'), stamps_ns=graph.stamps_ns,
+        np.savez(os.path.join(out, 'states.npz'), stamps_ns=graph.stamps_ns,
                  state=graph.state, effort=graph.effort, commands=graph.commands)
-        print(f'  wrote {args.out}/run.json, states.npz and the node logs')
-    if result.graph.interrupted and not failed:
-        return 130
-    return 1 if failed else 0
+        print(f'  wrote {out}/run.json, states.npz and the node logs')
+    return result

@@ -1,0 +1,105 @@
+"""Runs through a graph started once (tools/session.py) against runs through fresh processes."""
+
+import os
+import subprocess
+import sys
+
+from furuta_ros.analysis.bags import load_bag
+from furuta_ros.tools.run import run_scenario
+from furuta_ros.tools.session import GraphSession, SessionError
+import numpy as np
+import pytest
+
+from .graph_helpers import next_domain
+
+pytestmark = pytest.mark.graph
+
+# (scenario, controller, plant seconds, injector start): the pulse of the middle run must
+# not reach the run after it.
+RUNS = (('nominal', 'dual_ann', 1.5, None), ('disturbed', 'sicard', 1.5, 0.4),
+        ('nominal', 'dual_ann', 1.5, None))
+
+
+def _run(job, tmp_path, index, session=None):
+    scenario, controller, duration, start = job
+    extra = {'disturbance_injector': {'start_s': start}} if start is not None else None
+    bag = str(tmp_path / f'bag_{index}_{"session" if session else "fresh"}')
+    run = run_scenario(scenario, controller, 'lockstep', duration_s=duration, extra=extra,
+                       record=bag, session=session,
+                       domain_id=None if session else next_domain())
+    return run, load_bag(bag)
+
+
+def _streams(counts):
+    return {topic: count for topic, count in counts.items() if topic != '/diagnostics'}
+
+
+def test_a_reused_graph_gives_what_fresh_processes_give(tmp_path):
+    """Three lockstep runs in one session equal three runs of their own processes to 1e-9."""
+    with GraphSession(domain_id=next_domain(), log_dir=str(tmp_path / 'containers')) as session:
+        reused = [_run(job, tmp_path, k, session) for k, job in enumerate(RUNS)]
+        assert session.runs == 3 and len(session.containers) == 4
+        pids = {role: c.process.popen.pid for role, c in session.containers.items()}
+    fresh = [_run(job, tmp_path, k) for k, job in enumerate(RUNS[:2])]
+    for (run, bag), (reference, reference_bag) in zip(reused, fresh + [fresh[0]]):
+        assert run.states == reference.states == 1501 and run.missing_periods == 0
+        assert np.max(np.abs(run.graph.state - reference.graph.state)) < 1e-9
+        assert np.max(np.abs(run.graph.commands - reference.graph.commands)) < 1e-9
+        assert all(code == 0 for code in run.exit_codes.values()), run.exit_codes
+        # The bags too: every message of the run, none of the one before it (the 1 Hz
+        # diagnostics go by wall time).
+        assert _streams(bag.counts) == _streams(reference_bag.counts)
+        assert np.max(np.abs(bag.state - reference_bag.state)) < 1e-9
+    # The middle run's pulse is in its own states and in nobody else's.
+    pulse = reused[1][0].graph.effort[:, 1]
+    assert np.count_nonzero(pulse) == 100 and not np.any(reused[2][0].graph.effort[:, 1])
+    assert len(set(pids.values())) == 4  # one process per node, kept for all three runs
+
+
+def test_a_refused_load_is_reported_and_the_session_goes_on(tmp_path):
+    with GraphSession(domain_id=next_domain(), log_dir=str(tmp_path / 'containers')) as session:
+        bad = run_scenario('nominal', 'dual_ann', 'lockstep', duration_s=0.5, session=session,
+                           extra={'plant_simulator': {'rate_hz': -5.0}})
+        assert bad.exit_codes['plant_simulator'] == 2
+        assert 'rate_hz' in bad.graph.logs['plant_simulator'].splitlines()[-1]
+        assert bad.states == 0
+        good = run_scenario('nominal', 'dual_ann', 'lockstep', duration_s=0.5,
+                            session=session)
+        assert good.states == 501 and not good.fell
+        assert all(code == 0 for code in good.exit_codes.values()), good.exit_codes
+
+
+def test_a_dead_container_ends_the_session_with_its_reason(tmp_path):
+    with GraphSession(domain_id=next_domain(), log_dir=str(tmp_path / 'containers')) as session:
+        run_scenario('nominal', 'lqr', 'lockstep', duration_s=0.2, session=session)
+        session.containers['controller'].process.popen.kill()
+        session.containers['controller'].process.popen.wait()
+        with pytest.raises(SessionError, match='controller_container exited with -9'):
+            run_scenario('nominal', 'lqr', 'lockstep', duration_s=0.2, session=session)
+
+
+def test_furuta_ros_run_takes_several_scenarios(tmp_path):
+    """The user's command: two scenarios, one graph, a bag and an outcome for each."""
+    out, bags = tmp_path / 'out', tmp_path / 'bags'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()))
+    done = subprocess.run(
+        [os.path.join(os.path.dirname(sys.executable), 'furuta-ros'), 'run', 'nominal',
+         'disturbed', '--mode', 'lockstep', '--controller', 'lqr', '--duration', '0.5',
+         '--out', str(out), '--record', str(bags)],
+        capture_output=True, text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = [line for line in done.stdout.splitlines() if ' / lqr / lockstep: ' in line]
+    assert [line.split(' / ')[0] for line in lines] == ['nominal', 'disturbed']
+    assert all('balanced; 501 states, 501 commands, 0 missing' in line for line in lines)
+    for name in ('1_nominal', '2_disturbed'):
+        assert load_bag(str(bags / name)).counts['/joint_states'] == 501
+        assert (out / name / 'run.json').is_file()
+        assert (out / name / 'plant_simulator.log').is_file()
+
+
+def test_an_unknown_scenario_among_several_is_refused_before_any_run(tmp_path):
+    done = subprocess.run(
+        [os.path.join(os.path.dirname(sys.executable), 'furuta-ros'), 'run', 'nominal',
+         'nosuch', '--mode', 'lockstep'], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert "unknown scenario 'nosuch'" in done.stderr.strip().splitlines()[-1]
