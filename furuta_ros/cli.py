@@ -187,6 +187,10 @@ def build_parser():
     run.add_argument('--out', help='write run.json, states.npz and the node logs here')
     run.add_argument('--record', metavar='BAG', help='record every topic into this bag '
                                                      '(rosbag2 MCAP layout)')
+    run.add_argument('--compose', action='store_true',
+                     help='load plant, controller and injector into one component container '
+                          '(one process, one thread: lockstep runs several times faster); '
+                          'the recorder keeps its own')
     run.set_defaults(handler=_run)
 
     analyze = commands.add_parser(

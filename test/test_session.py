@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 from furuta_ros.analysis.bags import load_bag
-from furuta_ros.tools.run import run_scenario
+from furuta_ros.tools.run import COMPOSED, run_scenario
 from furuta_ros.tools.session import GraphSession, SessionError
 import numpy as np
 import pytest
@@ -20,12 +20,12 @@ RUNS = (('nominal', 'dual_ann', 1.5, None), ('disturbed', 'sicard', 1.5, 0.4),
         ('nominal', 'dual_ann', 1.5, None))
 
 
-def _run(job, tmp_path, index, session=None):
+def _run(job, tmp_path, index, session=None, together=()):
     scenario, controller, duration, start = job
     extra = {'disturbance_injector': {'start_s': start}} if start is not None else None
     bag = str(tmp_path / f'bag_{index}_{"session" if session else "fresh"}')
     run = run_scenario(scenario, controller, 'lockstep', duration_s=duration, extra=extra,
-                       record=bag, session=session,
+                       record=bag, session=session, together=together,
                        domain_id=None if session else next_domain())
     return run, load_bag(bag)
 
@@ -35,13 +35,20 @@ def _streams(counts):
 
 
 def test_a_reused_graph_gives_what_fresh_processes_give(tmp_path):
-    """Three lockstep runs in one session equal three runs of their own processes to 1e-9."""
+    """
+    Lockstep runs in one session equal runs of their own processes to 1e-9.
+
+    Three with a container per node, then the middle one again with plant, controller and
+    injector in one container (--compose).
+    """
     with GraphSession(domain_id=next_domain(), log_dir=str(tmp_path / 'containers')) as session:
         reused = [_run(job, tmp_path, k, session) for k, job in enumerate(RUNS)]
         assert session.runs == 3 and len(session.containers) == 4
         pids = {role: c.process.popen.pid for role, c in session.containers.items()}
+        reused.append(_run(RUNS[1], tmp_path, 3, session, COMPOSED))
+        assert len(session.containers) == 5
     fresh = [_run(job, tmp_path, k) for k, job in enumerate(RUNS[:2])]
-    for (run, bag), (reference, reference_bag) in zip(reused, fresh + [fresh[0]]):
+    for (run, bag), (reference, reference_bag) in zip(reused, fresh + fresh):
         assert run.states == reference.states == 1501 and run.missing_periods == 0
         assert np.max(np.abs(run.graph.state - reference.graph.state)) < 1e-9
         assert np.max(np.abs(run.graph.commands - reference.graph.commands)) < 1e-9
@@ -103,3 +110,21 @@ def test_an_unknown_scenario_among_several_is_refused_before_any_run(tmp_path):
          'nosuch', '--mode', 'lockstep'], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert "unknown scenario 'nosuch'" in done.stderr.strip().splitlines()[-1]
+
+
+def test_the_papers_graph_runs_go_through_one_session(tmp_path):
+    """experiment paper --graph lockstep, one controller: bags whole, equal to offline."""
+    import io
+    from furuta_ros.analysis.runs import graph_runs
+    stream = io.StringIO()
+    rows = graph_runs('pendulum_length', ('lockstep',), str(tmp_path), stream,
+                      controllers=('lqr',))
+    assert [row['scenario'] for row in rows] == ['nominal', 'disturbed'], stream.getvalue()
+    for row in rows:
+        assert row['states'] == row['commands'] == 10001 and row['missing_periods'] == 0
+        assert row['lost'] == {} and row['published'], row
+        assert row['max_deviation_from_offline_rad'] < 1e-9
+        assert not row['fell'] and set(row['exit_codes'].values()) == {0}
+    # One graph for both: the lockstep chain's container and the recorder's.
+    assert sorted(os.listdir(tmp_path / 'graph_logs' / 'containers')) == [
+        'recorder_container.log', 'together_container.log']

@@ -4,7 +4,8 @@
   Fast DDS's default transports are shared memory and UDPv4, and it takes shared memory only
   between participants on one computer, so two computers need nothing. This profile is for
   one computer whose processes must not share memory (containers with separate /dev/shm),
-  and for measuring the UDP path on one host (docs/ros2.md, "Two computers").
+  and for measuring the UDP path on one host (docs/ros2.md, "Two computers"). Its writers
+  send heartbeats every 50 ms, as fast_acks.xml's do (one profiles file is read).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -22,5 +23,13 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
+    <data_writer profile_name="furuta_fast_acks" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>50000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

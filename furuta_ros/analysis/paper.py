@@ -45,7 +45,7 @@ def run_paper(out_dir, readings=READINGS, figures=True, stream=sys.stdout, graph
                      f'{time.perf_counter() - tic:5.2f} s\n')
         stream.flush()
     if graph_modes:
-        rows += graph_runs(readings[0], graph_modes, out_dir, stream)
+        rows += graph_runs(readings[0], graph_modes, out_dir, stream, offline=kept)
     with open(os.path.join(out_dir, 'results.json'), 'w', encoding='utf-8') as handle:
         json.dump(rows, handle, indent=1, allow_nan=False)
     figure_files = []

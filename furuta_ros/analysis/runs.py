@@ -10,6 +10,7 @@ import numpy as np
 from .bags import load_bag, run_metrics
 from .spec import DISTURBED, GRAPH_SCENARIOS, NOMINAL, plant_files, RANDOM_SEED, RunSpec
 from .spec import EXTRA_CONTROLLERS, PAPER_CONTROLLERS
+from ..core.contract import COMMAND_TOPIC, STATE_TOPIC
 from ..core.controllers import load_controller
 from ..core.metrics import empty_metrics, paper_metrics
 from ..core.simulate import simulate
@@ -43,13 +44,15 @@ class RecordingLost(RuntimeError):
     """A graph run's bag holds other than what its nodes published (the report is written)."""
 
 
-def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + EXTRA_CONTROLLERS):
+def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + EXTRA_CONTROLLERS,
+               offline=None):
     """
     Run Tables 2 and 3 of ``reading`` through the ROS 2 graph (one process per node).
 
     The processes start once for all the runs (tools/session.py).
 
     :param modes: ``lockstep`` and/or ``realtime``.
+    :param offline: {RunSpec: SimResult} of the offline runs already made (the rest are run).
     :return: rows (``table`` = graph_<mode>, the offline schema plus the graph's own fields).
     """
     from ..tools.session import GraphSession  # rclpy: on use
@@ -57,33 +60,40 @@ def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + 
             for table, scenario in GRAPH_SCENARIOS for controller in controllers]
     # One graph for all the runs: the nodes' processes start once (tools/session.py).
     with GraphSession(log_dir=os.path.join(out_dir, 'graph_logs', 'containers')) as session:
-        return [_graph_run(session, job, index, len(jobs), reading, out_dir, stream)
+        return [_graph_run(session, job, index, len(jobs), reading, out_dir, stream,
+                           offline if offline is not None else {})
                 for index, job in enumerate(jobs, 1)]
 
 
-def _graph_run(session, job, index, count, reading, out_dir, stream):
+def _graph_run(session, job, index, count, reading, out_dir, stream, offline):
     """Run one of graph_runs' jobs in ``session``; return its row."""
-    from ..tools.run import lost_messages, published_counts, run_scenario  # rclpy: on use
+    from ..tools.run import COMPOSED, lost_messages, published_counts, run_scenario
     mode, table, scenario, controller = job
     tic = time.perf_counter()
     log_dir = os.path.join(out_dir, 'graph_logs', f'{mode}_{scenario}_{controller}')
     bag = os.path.join(out_dir, 'bags', f'{mode}_{scenario}_{controller}')
     shutil.rmtree(bag, ignore_errors=True)  # a previous demo's bag in this output dir
+    # Lockstep has no timing to keep: its chain runs in one container, the recorder apart.
+    # The bag is the run's record: the supervisor takes no stream (two cores, five readers).
     run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir,
-                       record=bag, session=session)
+                       record=bag, session=session, collect=False,
+                       together=COMPOSED if mode == 'lockstep' else ())
     # The table's numbers come from the bag, through the same analysis `furuta-ros
-    # analyze` runs; the supervisor's own collection cross-checks the count.
+    # analyze` runs; the nodes' own counts (``published``) check it.
     recorded = load_bag(bag)
     fell, fall_time, metrics = run_metrics(recorded)
+    expected = run.states + run.missing_periods  # the plant's periods, plus its first state
+    states = recorded.counts.get(STATE_TOPIC, 0)
     row = {'table': f'graph_{mode}', 'of_table': table, 'scenario': scenario,
            'reading': reading, 'controller': controller, 'hidden_neurons': None,
            'init': None, 'friction': False, **metrics, 'fell': fell,
            'fall_time_s': fall_time, 'bag': bag, 'bag_messages': recorded.counts,
            'published': published_counts(run.graph.logs),
-           'states': run.states, 'commands': run.commands,
-           'missing_periods': run.missing_periods,
+           'states': states, 'commands': recorded.counts.get(COMMAND_TOPIC, 0),
+           'missing_periods': max(expected - states, 0),
            'exit_codes': {k: int(v) for k, v in run.exit_codes.items()},
-           'max_deviation_from_offline_rad': _deviation(run, table, controller, reading),
+           'max_deviation_from_offline_rad': _deviation(recorded.state, table, controller,
+                                                        reading, offline),
            'served_fraction': run.plant_summary.get('served_fraction'),
            'latency_p50_s': run.plant_summary.get('latency_p50_s'),
            'loop_rate_hz': run.plant_summary.get('rate_hz')}
@@ -98,11 +108,13 @@ def _graph_run(session, job, index, count, reading, out_dir, stream):
     return row
 
 
-def _deviation(run, table, controller, reading):
+def _deviation(state, table, controller, reading, offline_runs):
     """Return max |q(graph) - q(offline)| over the samples both have, rad."""
-    scenario = NOMINAL if table == 'table2' else DISTURBED
-    _, offline = execute(RunSpec(table, scenario, reading, controller))
-    n = min(len(offline.t), len(run.graph.t))
+    spec = RunSpec(table, NOMINAL if table == 'table2' else DISTURBED, reading, controller)
+    if spec not in offline_runs:
+        offline_runs[spec] = execute(spec)[1]
+    offline = offline_runs[spec]
+    n = min(len(offline.t), len(state))
     if n == 0:
         return None
-    return float(np.max(np.abs(run.graph.state[:n, :2] - offline.state[:n, :2])))
+    return float(np.max(np.abs(state[:n, :2] - offline.state[:n, :2])))

@@ -27,6 +27,7 @@ from .compose import NodeSpec, PLANTS
 from ..core.contract import COMMAND_TOPIC, DISTURBANCE_TOPIC, JOINT_NAMES, ns_from_stamp
 from ..core.contract import RECORDED_TOPICS, STATE_TOPIC
 from ..core.metrics import FALL_LIMIT_RAD
+from ..core.params import config_dir
 
 __all__ = ['DomainLease', 'graph_environment', 'NodeSpec', 'private_domain', 'Process',
            'run_graph']
@@ -35,6 +36,7 @@ PACKAGE = 'furuta_ros'
 DOMAIN_RANGE = (20, 99)
 LOCK_DIR = os.path.join(tempfile.gettempdir(), 'furuta_ros_domains')
 DISCOVERY_RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+DDS_PROFILES = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
 
 class DomainLease:
@@ -107,11 +109,23 @@ def executable(name):
     return [sys.executable, '-m', f'{PACKAGE}.nodes.{name}']
 
 
+def fast_acks_profile():
+    """Return config/dds/fast_acks.xml: reliable writers' heartbeats every 50 ms."""
+    return os.path.join(config_dir(), 'dds', 'fast_acks.xml')
+
+
 def graph_environment(domain_id):
-    """Return the environment of a run's processes: its domain, discovery on localhost."""
+    """
+    Return the environment of a run's processes: its domain, discovery on localhost.
+
+    And, unless the user names a profiles file of their own, config/dds/fast_acks.xml: the
+    plant's wait for its readers' acknowledgements at the end of a run then takes
+    milliseconds, not Fast DDS's 3 s heartbeat period.
+    """
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env[DISCOVERY_RANGE] = 'LOCALHOST'
+    env.setdefault(DDS_PROFILES, fast_acks_profile())
     env.setdefault('PYTHONUNBUFFERED', '1')
     return env
 

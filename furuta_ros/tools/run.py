@@ -24,8 +24,13 @@ from ..core.metrics import FALL_LIMIT_RAD, run_outcome, swingup_metrics
 from ..core.params import ParameterError
 from ..core.plant import READINGS
 
-__all__ = ['failures', 'graph_nodes', 'main', 'MODES', 'outcome', 'QUBE', 'run_scenario',
-           'RUN_READINGS']
+__all__ = ['COMPOSED', 'failures', 'graph_nodes', 'main', 'MODES', 'outcome', 'QUBE',
+           'run_scenario', 'RUN_READINGS']
+
+
+# The nodes ``--compose`` (and make demo's lockstep runs) load into one container: the
+# lockstep chain state -> command -> state on one thread, with no hand-off between processes.
+COMPOSED = ('plant_simulator', 'controller', 'disturbance_injector')
 
 
 @dataclass
@@ -58,10 +63,11 @@ class RunOutcome:
 
 def graph_nodes(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                 reading=READINGS[0], friction=False, extra=None, record=None, motor=None,
-                params_files=(), plant_file=None):
+                params_files=(), plant_file=None, supervised=True):
     """Return the NodeSpecs of one ``furuta-ros run`` (compose.sim_graph, supervised)."""
     return sim_graph(scenario, controller, mode, duration_s, reading, friction, motor,
-                     params_files, record, extra=extra, supervised=True, plant_file=plant_file)
+                     params_files, record, extra=extra, supervised=supervised,
+                     plant_file=plant_file)
 
 
 def outcome(graph, scenario, controller, mode, reading, expected_states=None):
@@ -143,24 +149,28 @@ def lost_messages(recorded, published):
 def run_scenario(scenario, controller='dual_ann', mode='realtime', duration_s=None,
                  reading=READINGS[0], friction=False, extra=None, stream=None, log_dir=None,
                  domain_id=None, record=None, motor=None, params_files=(), plant_file=None,
-                 session=None):
+                 session=None, together=(), collect=True):
     """
     Run one scenario through the graph (recorded into ``record`` if given).
 
     :param session: a tools/session.py GraphSession to run it in (nodes loaded into its
         containers); None starts a process per node, stopped at the end.
+    :param together: with a session, the nodes loaded into one container (COMPOSED).
+    :param collect: False keeps the supervisor off the streams (a run whose bag is its
+        record: the outcome then has no states of its own).
     """
     nodes = graph_nodes(scenario, controller, mode, duration_s, reading, friction, extra,
-                        record, motor, params_files, plant_file)
+                        record, motor, params_files, plant_file, supervised=collect)
     plant = plant_of(nodes).parameters()
     duration = plant.get('duration_s', 10.0)
     # duration 0 runs until Ctrl-C: no deadline then.
     timeout = 60.0 + duration * (20.0 if mode == 'lockstep' else 2.0) if duration else math.inf
     if session is None:
         graph = run_graph(nodes, timeout_s=timeout, stream=stream, log_dir=log_dir,
-                          domain_id=domain_id)
+                          domain_id=domain_id, collect=collect)
     else:
-        graph = session.run(nodes, timeout_s=timeout, log_dir=log_dir)
+        graph = session.run(nodes, timeout_s=timeout, log_dir=log_dir, together=together,
+                            collect=collect)
         if stream is not None:
             for name, code in graph.exit_codes.items():
                 if code != 0:
@@ -183,7 +193,7 @@ def main(args):
         raise ParameterError(f'--record {args.record}: exists already (a bag is never '
                              'overwritten)')
     scenarios = list(args.scenario)
-    if len(scenarios) == 1:
+    if len(scenarios) == 1 and not args.compose:
         result = _run_one(args, scenarios[0], args.out, args.record)
         return _exit_code(result)
     for scenario in scenarios:
@@ -198,7 +208,8 @@ def main(args):
             name = f'{index}_{os.path.splitext(os.path.basename(scenario))[0]}'
             out = os.path.join(args.out, name) if args.out else None
             record = os.path.join(args.record, name) if args.record else None
-            result = _run_one(args, scenario, out, record, session)
+            result = _run_one(args, scenario, out, record, session,
+                              COMPOSED if args.compose else ())
             codes.append(_exit_code(result))
             if result.graph.interrupted:
                 break
@@ -211,13 +222,13 @@ def _exit_code(result):
     return 1 if failures(result) else 0
 
 
-def _run_one(args, scenario, out, record, session=None):
+def _run_one(args, scenario, out, record, session=None, together=()):
     """Run ``scenario`` with the arguments of ``furuta-ros run``; print and write its outcome."""
     result = run_scenario(scenario, args.controller, args.mode, args.duration,
                           args.reading, args.friction, stream=sys.stderr, log_dir=out,
                           record=record, motor=args.motor,
                           params_files=tuple(args.params_file), plant_file=args.plant,
-                          session=session)
+                          session=session, together=together)
     row = result.row()
     failed = failures(result)
     if failed:

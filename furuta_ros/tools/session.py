@@ -114,12 +114,9 @@ class GraphSession:
         return self._lease.domain_id
 
     # -- containers -----------------------------------------------------------------------
-    def _container(self, spec):
-        role = spec.name
+    def _container(self, role, executor_kind='events'):
         if role not in self.containers:
-            kind = spec.parameters().get('executor', 'single' if role == 'recorder' else
-                                         'events')
-            container = _Container(role, kind, self.env, self.log_dir, self.collector)
+            container = _Container(role, executor_kind, self.env, self.log_dir, self.collector)
             self.containers[role] = container
             self._wait_for_service(container, container.load, LOAD_TIMEOUT_S)
         return self.containers[role]
@@ -152,8 +149,7 @@ class GraphSession:
             self.collector.executor.spin_once(timeout_sec=0.01)
         return future.result()
 
-    def _load(self, spec):
-        container = self._container(spec)
+    def _load(self, spec, container):
         request = container.types[0].Request()
         request.package_name, request.plugin_name = PACKAGE, PLUGIN_OF[spec.name]
         request.parameters = [Parameter(name, value=_parameter_value(value)).to_parameter_msg()
@@ -174,7 +170,7 @@ class GraphSession:
         self._call(container, container.unload, request)
 
     # -- a run ----------------------------------------------------------------------------
-    def run(self, nodes, timeout_s=300.0, log_dir=None, collect=True):
+    def run(self, nodes, timeout_s=300.0, log_dir=None, collect=True, together=()):
         """
         Run ``nodes`` (NodeSpecs, one per node name) once; return a GraphResult.
 
@@ -183,21 +179,24 @@ class GraphSession:
         others are unloaded, the recorder last (``_unload_all``).
         ``logs`` hold what each node's container printed during this run (also written to
         ``log_dir/<node>.log``); ``exit_codes`` are the nodes' (2: it refused to load).
+
+        :param together: names of nodes loaded into one container (``together``), whose
+            executor then serves them all on one thread: a lockstep chain with no process
+            hand-off (each node's own container otherwise).
         """
         collector = self.collector
         specs = sorted(nodes, key=lambda spec: spec.name in PLANTS)  # the plant last
-        for spec in specs:
-            self._container(spec)
-        offsets = {spec.name: self.containers[spec.name].log_offset() for spec in specs}
+        hosts = {spec.name: self._container(*_placement(spec, together)) for spec in specs}
+        offsets = {name: container.log_offset() for name, container in hosts.items()}
         loaded, codes, refusals, interrupted = {}, {}, {}, False
         if collect:
             collector.start_collecting()
         try:
             for spec in specs:
                 if spec.name in PLANTS:
-                    _wait_for_peers(collector, {name: self.containers[name].process
+                    _wait_for_peers(collector, {name: hosts[name].process
                                                 for name in loaded}, 30.0, settle_s=0.2)
-                container, uid, error = self._load(spec)
+                container, uid, error = self._load(spec, hosts[spec.name])
                 if error is not None:
                     refusals[spec.name] = error
                     codes[spec.name] = 2
@@ -211,8 +210,9 @@ class GraphSession:
             self._unload_all(loaded)
             collector.stop_collecting()
             self._wait_for_quiet(5.0)
-        logs = {spec.name: self.containers[spec.name].log_since(offsets[spec.name])
-                for spec in specs}
+        shared = [name for name in hosts if name in together]
+        logs = {name: _lines_of(container.log_since(offsets[name]), name, len(shared) > 1
+                                and name in shared) for name, container in hosts.items()}
         for name, error in refusals.items():
             logs[name] += f'[ERROR] cannot load {name}: {error}\n'
         for name in loaded:
@@ -294,6 +294,23 @@ class GraphSession:
             self.collector.spin_for(0.02)
         raise SessionError(f"the last run's endpoints are still on the graph after "
                            f'{timeout_s:g} s')
+
+
+def _placement(spec, together):
+    """Return (container role, executor kind) of node ``spec``."""
+    if spec.name in together:
+        return 'together', 'events'
+    kind = spec.parameters().get('executor', 'single' if spec.name == 'recorder' else 'events')
+    return spec.name, kind
+
+
+def _lines_of(log, name, shared):
+    """Return the lines of a container's log that are node ``name``'s (all when not shared)."""
+    if not shared:
+        return log
+    marks = (f'[{name}]', f' /{name} (uid ')
+    return ''.join(line for line in log.splitlines(keepends=True)
+                   if any(mark in line for mark in marks))
 
 
 def _parameter_value(value):
