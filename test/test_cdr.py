@@ -2,8 +2,8 @@
 
 import struct
 
-from furuta_ros.core.cdr import Float64ArrayWriter, joint_state_fields, JointStateLayout
-from furuta_ros.core.cdr import read_joint_state
+from furuta_ros.core.cdr import clock_message, Float64ArrayWriter, joint_state_fields
+from furuta_ros.core.cdr import JointStateLayout, read_joint_state
 from furuta_ros.core.contract import InvalidMessage, JOINT_NAMES
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -113,4 +113,30 @@ def test_a_written_array_is_what_the_middleware_reads(dimensions, count):
     written = writer(data)
     assert deserialize_message(written, Float64MultiArray) == msg
     through_count = len(writer([]))  # the layout and len(data); then pad bytes rclpy leaves unset
-    assert serialize_message(msg)[:through_count] == written[:through_count]
+    expected = serialize_message(msg)[:through_count]
+    pads = _label_padding(dimensions)  # rclpy leaves these unset too: any byte, ours zero
+    assert [b for k, b in enumerate(expected) if k not in pads] == [
+        b for k, b in enumerate(written[:through_count]) if k not in pads]
+    assert all(written[k] == 0 for k in pads)
+
+
+def _label_padding(dimensions):
+    """Return the offsets of the pad bytes after each label of a Float64MultiArray layout."""
+    pads, offset = set(), 4 + 4  # encapsulation header, count of dimensions
+    for label, _, _ in dimensions:
+        offset += 4 + len(label) + 1  # length, bytes, NUL
+        while (offset - 4) % 4:
+            pads.add(offset)
+            offset += 1
+        offset += 8  # size, stride
+    return pads
+
+
+@given(st.integers(min_value=0, max_value=2**31 * 10**9 - 1))
+def test_a_written_clock_is_what_rclpy_writes(stamp_ns):
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    sec, nanosec = divmod(stamp_ns, 10**9)
+    expected = serialize_message(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+    assert clock_message(stamp_ns) == expected
+    assert deserialize_message(clock_message(stamp_ns), Clock).clock.nanosec == nanosec

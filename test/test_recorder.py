@@ -245,8 +245,8 @@ def test_the_main_job_compares_what_was_recorded_with_what_the_nodes_published()
     from furuta_ros.tools.run import lost_messages, published_counts
     logs = {'plant_simulator': '[INFO] [1.0] [plant_simulator]: done: periods=10000, '
                                'published_states=10001, overruns=0',
-            'controller': '[INFO] [2.0] [controller]: done: published=10001 commands and '
-                          'internals, rejected=0 states'}
+            'controller': '[INFO] [2.0] [controller]: done: published=10001 commands, '
+                          '10001 internals, rejected=0 states'}
     published = published_counts(logs)
     assert published == {'/joint_states': 10001, '/effort_controller/commands': 10001,
                          '/controller/internals': 10001}

@@ -113,7 +113,7 @@ def test_an_unknown_scenario_among_several_is_refused_before_any_run(tmp_path):
 
 
 def test_the_papers_graph_runs_go_through_one_session(tmp_path):
-    """experiment paper --graph lockstep, one controller: bags whole, equal to offline."""
+    """Run ``experiment paper --graph lockstep`` for one controller: whole bags, as offline."""
     import io
     from furuta_ros.analysis.runs import graph_runs
     stream = io.StringIO()

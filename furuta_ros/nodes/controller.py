@@ -115,6 +115,7 @@ class ControllerNode(Node):
         self.rejected = 0
         self._last_rejection = ''  # why the newest rejected state was, on /diagnostics
         self.published = 0  # commands, reported at the end to count a recording against
+        self.published_internals = 0  # published while somebody reads them
 
         self.command_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC,
                                                  qos.COMMAND_PUBLISHER)
@@ -220,7 +221,10 @@ class ControllerNode(Node):
             self._recoveries = self.controller.recoveries
             self._warnings.warn(self.controller.last_recovery, error=True)
         self.command_pub.publish(self._command((self._torque,)))
-        self.internals_pub.publish(self._internals([stamp_s] + self.controller.signals))
+        # Nobody reads them in a bare run: asking costs 2.5 us, publishing 20 (two vCPUs).
+        if self.internals_pub.get_subscription_count():
+            self.internals_pub.publish(self._internals([stamp_s] + self.controller.signals))
+            self.published_internals += 1
         self.published += 1
 
     def _state_fields(self, serialized):
@@ -320,7 +324,8 @@ class ControllerNode(Node):
         """Report what this node published and rejected (runtime.run_node calls it)."""
         # The answer to the plant's last state may still be on its way to a recorder.
         wait_for_acks(self, [self.command_pub, self.internals_pub], timeout_s=2.0)
-        self.get_logger().info(f'done: published={self.published} commands and internals, '
+        self.get_logger().info(f'done: published={self.published} commands, '
+                               f'{self.published_internals} internals, '
                                f'rejected={self.rejected} states')
 
     def _reject(self, reason):

@@ -48,9 +48,9 @@ from std_srvs.srv import Trigger
 from . import qos
 from .peers import INSTANCE, PeerConflict, Seniority, SolePublisher
 from .runtime import command_torque, Parameters, run_node
-from .runtime import running, spin_until, stamp_from_ns, ThrottledWarnings, wait_for_acks
+from .runtime import running, spin_until, ThrottledWarnings, wait_for_acks
 from ..core import disturbance
-from ..core.cdr import JointStateLayout
+from ..core.cdr import clock_message, JointStateLayout
 from ..core.contract import CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, DISTURBANCE_TOPIC
 from ..core.contract import InvalidMessage, joint_torques, ns_from_stamp
 from ..core.contract import STATE_TOPIC, wrap_angle
@@ -286,7 +286,7 @@ class PlantSimulator(Node):
     def _publish_state(self, stamp_ns, effort):
         q0, q1, dq0, dq1 = self.plant.state
         if self.clock_pub is not None:
-            self.clock_pub.publish(Clock(clock=stamp_from_ns(stamp_ns)))
+            self.clock_pub.publish(clock_message(stamp_ns))
         # The pendulum angle is wrapped to [-pi, pi); the arm turns without limit.
         serialized = self._state_layout.write(stamp_ns, (q0, wrap_angle(q1)), (dq0, dq1), effort)
         self._published_ns = time.monotonic_ns()
@@ -451,11 +451,14 @@ class PlantSimulator(Node):
             # While the watchdog has tripped, wait one period only: the run goes on at about
             # real time until a controller answers again.
             wait_until = tic + (period if self._watchdog_tripped else timeout_ns)
-            while self._command_seq == seq and self._running():
+            while self._command_seq == seq:
                 left = wait_until - time.monotonic_ns()
                 if left <= 0:
                     break
                 spin_once(min(left * 1e-9, 0.05))
+                # Asked only while still waiting: the question costs 4 us (rclpy.ok's lock).
+                if self._command_seq == seq and not self._running():
+                    break
             served = self._command_seq > seq
             if served:
                 tau = max(-self.max_torque_nm, min(self.max_torque_nm, self._command))

@@ -126,17 +126,18 @@ def published_counts(logs):
     """
     Return what the nodes say they published, by topic, from their final ``done:`` lines.
 
-    The plant counts its states, the controller its commands and internals (one of each per
-    answered state): the numbers a lossless recording must hold.
+    The plant counts its states, the controller its commands (one per answered state) and its
+    internals (as many, while somebody reads them): the numbers a lossless recording must hold.
     """
     counts = {}
     plant = plant_summary(logs)
     if 'published_states' in plant:
         counts[STATE_TOPIC] = int(plant['published_states'])
-    match = re.search(r'\[controller\]: done: published=(\d+) ', logs.get('controller', ''))
+    match = re.search(r'\[controller\]: done: published=(\d+) commands, (\d+) internals',
+                      logs.get('controller', ''))
     if match:
         counts[COMMAND_TOPIC] = int(match.group(1))
-        counts[INTERNALS_TOPIC] = int(match.group(1))
+        counts[INTERNALS_TOPIC] = int(match.group(2))
     return counts
 
 
