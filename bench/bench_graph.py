@@ -21,7 +21,8 @@ import sys
 import time
 
 from furuta_ros.nodes.runtime import make_executor
-from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, run_graph
+from furuta_ros.tools.graph import DDS_PROFILES, DomainLease, graph_environment, NodeSpec
+from furuta_ros.tools.graph import run_graph
 import numpy as np
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -114,8 +115,9 @@ def bare(executor_kind, seconds, steps):
     """Measure the bare echo pair with ``executor_kind`` on both sides."""
     with DomainLease() as lease:
         env = graph_environment(lease.domain_id)
-        os.environ.update({'ROS_DOMAIN_ID': env['ROS_DOMAIN_ID'],
-                           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+        # This process is one side of the echo: the same DDS settings as the other.
+        os.environ.update({name: env[name] for name in (
+            'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', DDS_PROFILES)})
         echo = subprocess.Popen([sys.executable, os.path.join(HERE, 'echo_node.py'),
                                  executor_kind], env=env)
         rclpy.init()

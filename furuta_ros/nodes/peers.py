@@ -37,6 +37,9 @@ class PeerConflict(RuntimeError):
 UNNAMED = '_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_'
 
 
+UNNAMED_SETTLE_S = 1.0  # how long an unnamed writer at start has to be named or gone
+
+
 class SolePublisher:
     """
     Watch that ``node`` is the only publisher of ``topic``, or one of ``allowed + 1``.
@@ -51,6 +54,7 @@ class SolePublisher:
     def __init__(self, node, topic, own=1, allowed=0):
         self.node, self.topic, self.own, self.allowed = node, topic, own, allowed
         self.others = []
+        self._unnamed_before = 0  # unnamed writers at the last check()
 
     def _other_publishers(self):
         infos = self.node.get_publishers_info_by_topic(self.topic)
@@ -67,8 +71,19 @@ class SolePublisher:
         return names
 
     def check(self):
-        """Return the other publishers' node names, logging when the set changes."""
+        """
+        Return the other publishers' node names, logging when the set changes.
+
+        An unnamed writer counts once it is still unnamed at the next check: one that is being
+        discovered gets its name meanwhile, one whose participant is going away is gone (a
+        plant started on a domain another run has just left saw the old writer for a
+        moment); one that stays unnamed is no ROS node's (a bare DDS writer) and is reported.
+        """
         others = self._other_publishers()
+        unnamed = others.count(UNNAMED)
+        lasting = min(unnamed, self._unnamed_before)
+        self._unnamed_before = unnamed
+        others = [name for name in others if name != UNNAMED] + [UNNAMED] * lasting
         if len(others) <= self.allowed:
             others = []
         if others != self.others:
@@ -85,9 +100,21 @@ class SolePublisher:
             return f'{len(others)} other publisher(s), where this node must be the only one,'
         return f'{len(others)} publishers, where there must be one,'
 
-    def refuse_if_taken(self, what):
-        """Raise PeerConflict if another node already publishes on the topic."""
+    def refuse_if_taken(self, what, settle_s=UNNAMED_SETTLE_S):
+        """
+        Raise PeerConflict if another node already publishes on the topic.
+
+        When the others are too many only with unnamed writers counted, the graph is looked
+        at again for up to ``settle_s``: an arriving writer gets its node's name, one whose
+        participant is leaving goes (a plant started on a domain another run had just left
+        saw the old writer unnamed for a moment). One still unnamed then is refused.
+        """
         others = self._other_publishers()
+        deadline = time.monotonic() + settle_s
+        while (len(others) > self.allowed and UNNAMED in others
+               and time.monotonic() < deadline):
+            time.sleep(0.02)  # rmw's discovery thread updates the graph meanwhile
+            others = self._other_publishers()
         if len(others) > self.allowed:
             raise PeerConflict(f'{", ".join(others)} already publish(es) on {self.topic}: '
                                f'refusing to run two {what} against one')
