@@ -11,7 +11,7 @@ ROS2TOOLS ?= $(wildcard ../shared/ros2tools/install.sh)
 ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
 .PHONY: demo test test-fast test-tier bench bench-graph bench-bag bench-batch bench-flood \
-	bench-identify bench-hosts lint clean
+	bench-identify bench-hosts bench-session lint clean
 
 # test/mcap_js: Foxglove's MCAP and CDR readers under Node, an independent reader of the bags
 # (npm ci from its lock file; without npm the tests that use it fail, saying so).
@@ -60,6 +60,9 @@ bench-graph: $(STAMP)
 
 bench-hosts: $(STAMP)
 	$(PY) bench/bench_hosts.py --seconds 10 --steps 5000
+
+bench-session: $(STAMP)
+	$(PY) bench/bench_session.py --seconds 10 --repeats 3
 
 bench-bag: $(STAMP)
 	$(PY) bench/bench_bag.py

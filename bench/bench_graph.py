@@ -7,9 +7,12 @@ std_msgs/Float64MultiArray; then the same in lockstep (publish, wait for the ans
 (2) our plant_simulator and controller (dual_ann) in realtime and in lockstep, each with the
 EventsExecutor and with the default SingleThreadedExecutor. It prints round-trip latency
 (publish -> command received: p50, p99, max), achieved rate, the share of cycles whose command
-arrived before the next step, lockstep steps per second, and the ratios ours / bare.
+arrived before the next step, lockstep steps per second, and the ratios ours / bare. The three
+measurements take turns, ``--repeats`` rounds of them, and each target is judged on the median
+of its per-round figure: the machine's speed drifts by tens of per cent within minutes.
 
-Run: ``make bench-graph`` (``.venv/bin/python bench/bench_graph.py [--seconds S]``).
+Run: ``make bench-graph`` (``.venv/bin/python bench/bench_graph.py [--seconds S]
+[--repeats R]``).
 """
 
 import argparse
@@ -38,12 +41,12 @@ PERIOD_NS = 1_000_000
 class EchoDriver:
     """This process's side of the bare echo: publishes states, times the answers."""
 
-    def __init__(self, executor_kind):
-        self.node = rclpy.create_node('echo_driver')
+    def __init__(self, executor_kind, context):
+        self.node = rclpy.create_node('echo_driver', context=context)
         self.pub = self.node.create_publisher(JointState, '/joint_states', QOS)
         self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                       self._on_reply, QOS)
-        self.executor = make_executor(executor_kind)
+        self.executor = make_executor(executor_kind, context)
         self.executor.add_node(self.node)
         self.msg = JointState(name=['arm_joint', 'pendulum_joint'], position=[0.0, 0.0],
                               velocity=[0.0, 0.0], effort=[0.0, 0.0])
@@ -120,15 +123,20 @@ def bare(executor_kind, seconds, steps):
             'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', DDS_PROFILES)})
         echo = subprocess.Popen([sys.executable, os.path.join(HERE, 'echo_node.py'),
                                  executor_kind], env=env)
-        rclpy.init()
-        driver = EchoDriver(executor_kind)
+        # A context of its own, destroyed at the end with its DDS participant: one left
+        # behind stays on the graph of a domain the next measurement may lease again.
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        driver = EchoDriver(executor_kind, context)
         try:
             driver.wait_for_echo()
             realtime = driver.realtime(seconds)
             realtime['lockstep_steps_per_s'] = driver.lockstep(steps)
         finally:
             driver.close()
-            rclpy.try_shutdown()
+            driver.executor.shutdown()
+            rclpy.try_shutdown(context=context)
+            context.destroy()
             echo.terminate()
             echo.wait()
     return realtime
@@ -149,36 +157,63 @@ def ours(executor_kind, mode, seconds):
     return {k: float(v) for k, v in re.findall(r'(\w+)=([-+.\deE]+)', line[-1])}
 
 
+def _median(values):
+    return float(np.median(values))
+
+
+def measure(kind, seconds, steps, repeats):
+    """Return the figures of ``repeats`` rounds (bare, ours realtime, ours lockstep) in turn."""
+    rounds = []
+    for _ in range(repeats):
+        # One after the other in each round: a ratio within a round compares two runs a
+        # minute apart, not two moods of a shared machine far apart.
+        rounds.append({'bare': bare(kind, seconds, steps),
+                       'ours_realtime': ours(kind, 'realtime', seconds),
+                       'ours_lockstep': ours(kind, 'lockstep', seconds)})
+    ratios = {
+        'lockstep_ratio': [r['ours_lockstep']['rate_hz'] / r['bare']['lockstep_steps_per_s']
+                           for r in rounds],
+        'served_gap_pp': [100 * (r['bare']['served_fraction']
+                                 - r['ours_realtime']['served_fraction']) for r in rounds],
+        'latency_p50_ratio': [r['ours_realtime'].get('latency_p50_s', np.nan)
+                              / r['bare']['latency_p50_s'] for r in rounds]}
+    return {'rounds': rounds, **ratios,
+            'median': {name: _median(values) for name, values in ratios.items()}}
+
+
+def _print(kind, figures):
+    print(f'--- executor: {kind} ({len(figures["rounds"])} rounds)')
+    for index, r in enumerate(figures['rounds'], 1):
+        b, rt, ls = r['bare'], r['ours_realtime'], r['ours_lockstep']
+        print(f'round {index}: bare realtime served {100 * b["served_fraction"]:6.2f} %, p50 '
+              f'{1e6 * b["latency_p50_s"]:4.0f} us, p99 {1e6 * b["latency_p99_s"]:4.0f} us; '
+              f'ours served {100 * rt["served_fraction"]:6.2f} %, p50 '
+              f'{1e6 * rt.get("latency_p50_s", np.nan):4.0f} us, p99 '
+              f'{1e6 * rt.get("latency_p99_s", np.nan):4.0f} us, overruns '
+              f'{rt["overruns"]:.0f}; lockstep bare {b["lockstep_steps_per_s"]:5.0f}, ours '
+              f'{ls["rate_hz"]:5.0f} steps/s')
+    median = figures['median']
+    print(f'median over the rounds: lockstep ours / bare {median["lockstep_ratio"]:.2f} x '
+          '(target >= 0.8); served in time, bare minus ours '
+          f'{median["served_gap_pp"]:.2f} points (target <= 0.5); latency p50 ours / bare '
+          f'{median["latency_p50_ratio"]:.2f} (target <= 1.1)')
+
+
 def main():
     """Measure, print and write bench/results/graph.json."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--steps', type=int, default=5000)
+    parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--executors', nargs='+', default=['events', 'single'],
                         choices=['events', 'single'])
     args = parser.parse_args()
-    results = {'command': 'make bench-graph', 'seconds': args.seconds}
-    kinds = args.executors
-    for kind in kinds:
-        results[f'bare_{kind}'] = bare(kind, args.seconds, args.steps)
-        results[f'ours_realtime_{kind}'] = ours(kind, 'realtime', args.seconds)
-        results[f'ours_lockstep_{kind}'] = ours(kind, 'lockstep', args.seconds)
-    for kind in kinds:
-        b, rt, ls = (results[f'{p}_{kind}'] for p in ('bare', 'ours_realtime', 'ours_lockstep'))
-        print(f'--- executor: {kind}')
-        print(f'bare echo   realtime: {b["rate_hz"]:7.1f} Hz, served '
-              f'{100 * b["served_fraction"]:6.2f} %, latency p50 '
-              f'{1e6 * b["latency_p50_s"]:6.0f} us, p99 '
-              f'{1e6 * b["latency_p99_s"]:6.0f} us, max {1e6 * b["latency_max_s"]:6.0f} us')
-        print(f'ours        realtime: {rt["rate_hz"]:7.1f} Hz, served '
-              f'{100 * rt["served_fraction"]:6.2f} %, latency p50 '
-              f'{1e6 * rt.get("latency_p50_s", float("nan")):6.0f} us, p99 '
-              f'{1e6 * rt.get("latency_p99_s", float("nan")):6.0f} us, max '
-              f'{1e6 * rt.get("latency_max_s", float("nan")):6.0f} us, overruns '
-              f'{rt["overruns"]:.0f}')
-        print(f'lockstep: bare {b["lockstep_steps_per_s"]:6.0f} steps/s, ours '
-              f'{ls["rate_hz"]:6.0f} steps/s = {ls["rate_hz"] / b["lockstep_steps_per_s"]:.2f} x')
-        print(f'latency p50 ours / bare: {rt.get("latency_p50_s", 0) / b["latency_p50_s"]:.2f}')
+    results = {'command': 'make bench-graph', 'seconds': args.seconds, 'steps': args.steps,
+               'repeats': args.repeats}
+    for kind in args.executors:
+        results[kind] = measure(kind, args.seconds, args.steps, args.repeats)
+    for kind in args.executors:
+        _print(kind, results[kind])
     os.makedirs(os.path.join(HERE, 'results'), exist_ok=True)
     with open(os.path.join(HERE, 'results', 'graph.json'), 'w', encoding='utf-8') as handle:
         json.dump(results, handle, indent=1)

@@ -36,15 +36,16 @@ def inside(seconds, steps):
     """Run the echo driver here (inside the driver's host) and print its figures as JSON."""
     import rclpy
     from bench_graph import EchoDriver
-    rclpy.init()
-    driver = EchoDriver('events')
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    driver = EchoDriver('events', context)
     try:
         driver.wait_for_echo()
         figures = driver.realtime(seconds)
         figures['lockstep_steps_per_s'] = driver.lockstep(steps)
     finally:
         driver.close()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown(context=context)
     print(json.dumps(figures))
 
 

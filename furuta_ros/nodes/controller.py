@@ -42,6 +42,7 @@ its limits, and ``mode: dither`` adds that signal to the balance controller's co
 
 from collections import deque
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
@@ -246,7 +247,11 @@ class ControllerNode(Node):
 
     def _clock_ns(self):
         """Return this node's clock in ns, or None under sim time before the first /clock."""
-        now = self.get_clock().now().nanoseconds
+        clock = self.get_clock()
+        if not clock.ros_time_is_active:
+            # ROS time without /clock is the system clock: read it for 0.3 us, not 11.
+            return time.time_ns()
+        now = clock.now().nanoseconds
         return now if now > 0 else None
 
     def _check_sole_commander(self):

@@ -216,13 +216,13 @@ def spin_until(spin_once, deadline_ns):
         spin_once(remaining * 1e-9)
 
 
-def make_executor(kind='events'):
+def make_executor(kind='events', context=None):
     """Return an executor: ``events`` (rclpy.experimental.EventsExecutor) or ``single``."""
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
+        return EventsExecutor(context=context)
     if kind == 'single':
-        return SingleThreadedExecutor()
+        return SingleThreadedExecutor(context=context)
     raise ParameterError(f'executor must be one of {EXECUTORS}, got {kind!r}')
 
 
