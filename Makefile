@@ -56,7 +56,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_sim.py
 
 bench-graph: $(STAMP)
-	$(PY) bench/bench_graph.py --seconds 10 --steps 5000
+	$(PY) bench/bench_graph.py --seconds 10 --steps 5000 --repeats 3
 
 bench-hosts: $(STAMP)
 	$(PY) bench/bench_hosts.py --seconds 10 --steps 5000
