@@ -10,12 +10,15 @@ end on the switch goes down.
 Everything is created by ``Hosts.__enter__`` under names unique to this process, and removed
 by ``__exit__`` even when the test fails: the processes started in the hosts first (SIGINT,
 then SIGKILL), then any process still inside them, then the namespaces, whose deletion takes
-their interfaces along. Creating a namespace needs root (CAP_SYS_ADMIN); without it
+their interfaces along. A test process killed before its ``__exit__`` (SIGKILL, a CI
+timeout) leaves its namespaces: the next ``Hosts.__enter__`` removes those whose process
+(the pid in their name) no longer runs. Creating a namespace needs root (CAP_SYS_ADMIN); without it
 ``HostsUnavailable`` says why, and the tests skip with that reason.
 """
 
 import itertools
 import os
+import re
 import signal
 import subprocess
 import time
@@ -39,7 +42,7 @@ class Hosts:
 
     def __init__(self, *names):
         self.names = names
-        tag = f'fr{os.getpid() % 100000}x{next(_COUNTER) % 100}'  # 10 characters at most
+        tag = f'fr{os.getpid()}x{next(_COUNTER) % 100}'  # 12 characters at most
         self._switch = f'{tag}sw'
         self._namespaces = {name: f'{tag}{name}' for name in names}
         # Interface names hold 15 characters at most: the cables are numbered.
@@ -51,6 +54,7 @@ class Hosts:
     def __enter__(self):
         """Create the switch and the hosts; raise HostsUnavailable where that is refused."""
         try:
+            sweep_orphans()
             self._namespace(self._switch)
             _ip('-n', self._switch, 'link', 'add', 'br0', 'type', 'bridge')
             _ip('-n', self._switch, 'link', 'set', 'br0', 'up')
@@ -108,14 +112,29 @@ class Hosts:
         for process in self._processes:
             _stop(process)
         for namespace in reversed(self._created):
-            pids = _ip('netns', 'pids', namespace, check=False).stdout.split()
-            for pid in pids:
-                try:
-                    os.kill(int(pid), signal.SIGKILL)
-                except (ProcessLookupError, ValueError):
-                    pass
-            _ip('netns', 'del', namespace, check=False)
+            _delete(namespace)
         self._created.clear()
+
+
+_OURS = re.compile(r'fr(\d+)x\d+')
+
+
+def sweep_orphans():
+    """Remove the namespaces (and what runs in them) of test processes that have ended."""
+    listed = _ip('netns', 'list', check=False).stdout.splitlines()
+    for namespace in (line.split(' ', 1)[0] for line in listed):
+        match = _OURS.match(namespace)
+        if match and not os.path.exists(f'/proc/{match.group(1)}'):
+            _delete(namespace)
+
+
+def _delete(namespace):
+    for pid in _ip('netns', 'pids', namespace, check=False).stdout.split():
+        try:
+            os.kill(int(pid), signal.SIGKILL)
+        except (ProcessLookupError, ValueError):
+            pass
+    _ip('netns', 'del', namespace, check=False)
 
 
 def _stop(process, timeout_s=5.0):

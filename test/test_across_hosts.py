@@ -351,6 +351,28 @@ def test_the_hosts_are_removed_with_what_ran_in_them_when_a_test_fails():
     assert not any(name in listed for name in names), listed
 
 
+def test_the_namespaces_of_a_killed_test_process_go_at_the_next_hosts():
+    """A test process SIGKILLed inside ``with Hosts(...)``: the next Hosts removes its hosts."""
+    script = ('import sys, time; sys.path.insert(0, sys.argv[1]); import hosts\n'
+              'made = hosts.Hosts("a").__enter__()\n'
+              'made.popen("a", ["sleep", "600"])\n'
+              'print(" ".join(list(made._namespaces.values()) + [made._switch]), flush=True)\n'
+              'time.sleep(600)\n')
+    orphan = subprocess.Popen([sys.executable, '-c', script, os.path.dirname(__file__)],
+                              stdout=subprocess.PIPE, text=True)
+    names = orphan.stdout.readline().split()
+    if not names:
+        orphan.wait()
+        pytest.skip('namespaces cannot be created here')
+    orphan.kill()
+    orphan.wait()
+    listed = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+    assert all(name in listed for name in names), listed  # left behind by the kill
+    with Hosts('b'):
+        listed = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+        assert not any(name in listed for name in names), listed
+
+
 def test_without_the_right_to_make_namespaces_the_reason_is_one_line(tmp_path):
     """As an unprivileged user (nobody) Hosts refuses with why; the tests skip with it."""
     setpriv, python = shutil.which('setpriv'), '/usr/bin/python3'
