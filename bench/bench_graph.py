@@ -208,7 +208,10 @@ def main():
     parser.add_argument('--executors', nargs='+', default=['events', 'single'],
                         choices=['events', 'single'])
     args = parser.parse_args()
-    results = {'command': 'make bench-graph', 'seconds': args.seconds, 'steps': args.steps,
+    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=HERE,
+                            capture_output=True, text=True).stdout.strip()
+    results = {'command': 'make bench-graph', 'date': time.strftime('%Y-%m-%d'),
+               'commit': commit, 'seconds': args.seconds, 'steps': args.steps,
                'repeats': args.repeats}
     for kind in args.executors:
         results[kind] = measure(kind, args.seconds, args.steps, args.repeats)

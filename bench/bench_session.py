@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -70,8 +71,11 @@ def main():
         wall = median[case]['wall_s']
         print(f'{case:<24} {wall:6.2f} s a run ({base / wall:.2f} x faster), loop '
               f'{median[case]["steps_per_s"]:6.0f} steps/s')
-    results = {'command': 'make bench-session', 'seconds': args.seconds,
-               'repeats': args.repeats, 'runs': figures, 'median': median}
+    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=HERE,
+                            capture_output=True, text=True).stdout.strip()
+    results = {'command': 'make bench-session', 'date': time.strftime('%Y-%m-%d'),
+               'commit': commit, 'seconds': args.seconds, 'repeats': args.repeats,
+               'runs': figures, 'median': median}
     os.makedirs(os.path.join(HERE, 'results'), exist_ok=True)
     with open(os.path.join(HERE, 'results', 'session.json'), 'w', encoding='utf-8') as handle:
         json.dump(results, handle, indent=1)
