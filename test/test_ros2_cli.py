@@ -11,6 +11,7 @@ say why, only where neither a ROS 2 install nor the ros2tools bundle is there (r
 import json
 import math
 import os
+import re
 import signal
 import time
 
@@ -339,8 +340,32 @@ def test_launch_ros_composes_plant_and_controller_into_one_container(
     done = [line for line in log.splitlines() if '[plant_simulator]: done:' in line]
     assert done and 'periods=1000,' in done[0] and 'served_fraction=1,' in done[0], log
     assert 'unloaded /plant_simulator (uid 2): exit 0' in log
-    log = _ctrl_c_ends_cleanly(launch)
+    # The container stops within a node's deadline. The launch takes up to 1 s more: the ROS
+    # node launch_ros keeps for loading components spins with timeout_sec=1.0, and its
+    # shutdown joins that thread (launch_ros/ros_adapters.py:77 and :88, launch_ros 0.26.6).
+    pid = int(re.search(r'\[container-1\]: process started with pid \[(\d+)\]', log).group(1))
+    sent = launch.interrupt(signal.SIGINT)
+    while _alive(pid) and time.monotonic() - sent < 10.0:
+        time.sleep(0.002)
+    container_took = time.monotonic() - sent
+    code = launch.wait(30.0)
+    launch_took = time.monotonic() - sent
+    log = launch.output()
+    assert code == 0 and unclean_lines(log) == [], log[-3000:]
+    assert container_took < STOP_DEADLINE_S, (container_took, log[-2000:])
+    assert launch_took < LAUNCH_STOP_DEADLINE_S + 1.0, (launch_took, log[-2000:])
     assert 'unloaded /controller (uid 1): exit 0' in log
+    print(f'Ctrl-C: the container exited after {container_took:.3f} s, the launch after '
+          f'{launch_took:.3f} s')
+
+
+def _alive(pid):
+    """Return whether process ``pid`` runs (a zombie not yet reaped does not)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as handle:
+            return handle.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
 
 
 def _lifecycle_set(env, commands, peer, transition):
