@@ -7,6 +7,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 # The real ros2 CLI and launch (upstream Jazzy), as an offline bundle beside the project: the
 # tests of the ROS user's paths use it (test/ros2_tools.py); without it they fail, saying so.
+# make demo takes composition_interfaces from it (not on PyPI) for its graph's containers;
+# without it the demo runs one set of processes per graph run, saying so.
 ROS2TOOLS ?= $(wildcard ../shared/ros2tools/install.sh)
 ROS2TOOLS_ENV := $(if $(ROS2TOOLS),$(abspath $(VENV))/ros2tools.env)
 
@@ -23,7 +25,7 @@ $(STAMP): requirements.txt requirements-test.txt setup.py test/mcap_js/package-l
 	  npm ci --prefix test/mcap_js --no-audit --no-fund --loglevel=error; fi
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) $(ROS2TOOLS_ENV)
 	$(VENV)/bin/furuta-ros experiment paper --graph lockstep realtime --out $(OUT)/paper
 	$(VENV)/bin/furuta-ros experiment swingup --out $(OUT)/swingup
 	$(VENV)/bin/furuta-ros experiment qube --out $(OUT)/qube

@@ -128,3 +128,23 @@ def test_the_papers_graph_runs_go_through_one_session(tmp_path):
     # One graph for both: the lockstep chain's container and the recorder's.
     assert sorted(os.listdir(tmp_path / 'graph_logs' / 'containers')) == [
         'recorder_container.log', 'together_container.log']
+
+
+def test_without_composition_interfaces_several_scenarios_run_as_processes(tmp_path):
+    """Without composition_interfaces (not on PyPI) runs go through processes of their own."""
+    blocked = ('import sys; sys.modules["composition_interfaces"] = None; '
+               'sys.modules["composition_interfaces.srv"] = None; '
+               'from furuta_ros.cli import main; sys.exit(main(sys.argv[1:]))')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()))
+    args = ['run', 'nominal', 'disturbed', '--mode', 'lockstep', '--controller', 'lqr',
+            '--duration', '0.3', '--record', str(tmp_path / 'bags')]
+    done = subprocess.run([sys.executable, '-c', blocked] + args, capture_output=True,
+                          text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'one set of processes per run: composition_interfaces is not installed' in (
+        done.stderr)
+    assert done.stdout.count('balanced; 301 states, 301 commands, 0 missing') == 2
+    composed = subprocess.run([sys.executable, '-c', blocked] + args[:-2] + ['--compose'],
+                              capture_output=True, text=True, timeout=60, env=env)
+    assert composed.returncode == 2
+    assert '--compose needs component containers' in composed.stderr.strip().splitlines()[-1]

@@ -55,13 +55,18 @@ def graph_runs(reading, modes, out_dir, stream, controllers=PAPER_CONTROLLERS + 
     :param offline: {RunSpec: SimResult} of the offline runs already made (the rest are run).
     :return: rows (``table`` = graph_<mode>, the offline schema plus the graph's own fields).
     """
-    from ..tools.session import GraphSession  # rclpy: on use
+    from ..tools.session import GraphSession, sessions_available  # rclpy: on use
     jobs = [(mode, table, scenario, controller) for mode in modes
             for table, scenario in GRAPH_SCENARIOS for controller in controllers]
+    offline = offline if offline is not None else {}
+    why_not = sessions_available()
+    if why_not is not None:
+        stream.write(f'graph runs: one set of processes per run ({why_not})\n')
+        return [_graph_run(None, job, index, len(jobs), reading, out_dir, stream, offline)
+                for index, job in enumerate(jobs, 1)]
     # One graph for all the runs: the nodes' processes start once (tools/session.py).
     with GraphSession(log_dir=os.path.join(out_dir, 'graph_logs', 'containers')) as session:
-        return [_graph_run(session, job, index, len(jobs), reading, out_dir, stream,
-                           offline if offline is not None else {})
+        return [_graph_run(session, job, index, len(jobs), reading, out_dir, stream, offline)
                 for index, job in enumerate(jobs, 1)]
 
 
@@ -77,7 +82,7 @@ def _graph_run(session, job, index, count, reading, out_dir, stream, offline):
     # The bag is the run's record: the supervisor takes no stream (two cores, five readers).
     run = run_scenario(scenario, controller, mode, reading=reading, log_dir=log_dir,
                        record=bag, session=session, collect=False,
-                       together=COMPOSED if mode == 'lockstep' else ())
+                       together=COMPOSED if mode == 'lockstep' and session else ())
     # The table's numbers come from the bag, through the same analysis `furuta-ros
     # analyze` runs; the nodes' own counts (``published``) check it.
     recorded = load_bag(bag)

@@ -29,9 +29,9 @@ and the controller's) or ``single`` (the recorder's: it takes its messages itsel
 from dataclasses import dataclass
 import gc
 import importlib
+import sys
 from typing import Optional
 
-from composition_interfaces.srv import ListNodes, LoadNode, UnloadNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -89,6 +89,7 @@ class Container(Node):
     """The component container node (see the module docstring)."""
 
     def __init__(self, **node_options):
+        from composition_interfaces.srv import ListNodes, LoadNode, UnloadNode
         super().__init__('furuta_container', **node_options)
         parameters = Parameters(self)
         parameters.add('executor', 'events', 'events or single: the executor of the '
@@ -190,6 +191,12 @@ class Container(Node):
 
 def main(args=None):
     """Run the container node."""
+    try:
+        import composition_interfaces.srv  # noqa: F401
+    except ImportError:
+        print('[ERROR] container: composition_interfaces is not installed (a ROS 2 install '
+              'has it; PyPI does not)', file=sys.stderr, flush=True)
+        return 2
     return run_node(Container, args)
 
 

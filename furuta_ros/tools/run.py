@@ -197,23 +197,34 @@ def main(args):
     if len(scenarios) == 1 and not args.compose:
         result = _run_one(args, scenarios[0], args.out, args.record)
         return _exit_code(result)
+    from .session import GraphSession, sessions_available
+    why_not = sessions_available()
+    if why_not is not None and args.compose:
+        raise ParameterError(f'--compose needs component containers: {why_not}')
     for scenario in scenarios:
         scenario_file(scenario)  # an unknown one is refused before anything starts
     if args.record:
         os.makedirs(args.record)  # the directory of the runs' bags
-    from .session import GraphSession
-    codes = []
+    if why_not is not None:
+        print(f'one set of processes per run: {why_not}', file=sys.stderr)
+        return _run_each(args, scenarios, None)
     with GraphSession(log_dir=os.path.join(args.out, 'containers') if args.out else None) as (
             session):
-        for index, scenario in enumerate(scenarios, 1):
-            name = f'{index}_{os.path.splitext(os.path.basename(scenario))[0]}'
-            out = os.path.join(args.out, name) if args.out else None
-            record = os.path.join(args.record, name) if args.record else None
-            result = _run_one(args, scenario, out, record, session,
-                              COMPOSED if args.compose else ())
-            codes.append(_exit_code(result))
-            if result.graph.interrupted:
-                break
+        return _run_each(args, scenarios, session)
+
+
+def _run_each(args, scenarios, session):
+    """Run the scenarios in turn (in ``session``, or each through its own processes)."""
+    codes = []
+    for index, scenario in enumerate(scenarios, 1):
+        name = f'{index}_{os.path.splitext(os.path.basename(scenario))[0]}'
+        out = os.path.join(args.out, name) if args.out else None
+        record = os.path.join(args.record, name) if args.record else None
+        result = _run_one(args, scenario, out, record, session,
+                          COMPOSED if args.compose else ())
+        codes.append(_exit_code(result))
+        if result.graph.interrupted:
+            break
     return next((code for code in codes if code), 0)
 
 

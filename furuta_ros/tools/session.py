@@ -28,7 +28,7 @@ from .graph import DISCOVERY_RANGE, GraphResult, Process
 from ..core.contract import CLOCK_TOPIC, COMMAND_TOPIC, DISTURBANCE_TOPIC, STATE_TOPIC
 from ..nodes.container import PACKAGE, PLUGIN_OF
 
-__all__ = ['GraphSession', 'SessionError']
+__all__ = ['GraphSession', 'SessionError', 'sessions_available']
 
 CONTRACT_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, DISTURBANCE_TOPIC, CLOCK_TOPIC)
 _UNLOADED = re.compile(r'\]: unloaded /?(\S+) \(uid (\d+)\): exit (-?\d+)')
@@ -37,6 +37,21 @@ LOAD_TIMEOUT_S = 30.0  # a load builds a node: parameters, endpoints (a loaded m
 
 class SessionError(RuntimeError):
     """A container that cannot be reached or has died: the session cannot go on."""
+
+
+def sessions_available():
+    """
+    Return None if sessions can run here, else why not (one line).
+
+    Their services are composition_interfaces', which comes with a ROS 2 install (and with
+    ../shared/ros2tools, which make demo and make test install) but not from PyPI.
+    """
+    try:
+        import composition_interfaces.srv  # noqa: F401
+    except ImportError:
+        return ('composition_interfaces is not installed (a ROS 2 install or the ros2tools '
+                'bundle has it; PyPI does not)')
+    return None
 
 
 class _Container:
