@@ -55,7 +55,25 @@ class Peer:
         received = []
         self.subscriptions[topic] = self.node.create_subscription(msg_type, topic,
                                                                   received.append, qos)
+        self._collected = getattr(self, '_collected', []) + [received]
         return received
+
+    def drain(self, quiet_s=0.5, timeout_s=10.0):
+        """
+        Spin until no collected message has arrived for ``quiet_s`` (``timeout_s`` at most).
+
+        A writer that ends its stream waits until our reader has acknowledged every message,
+        which is when the middleware holds them, not when they have been taken: thousands
+        may still wait for their callbacks, one per ``spin_once``.
+        """
+        def count():
+            return sum(len(received) for received in getattr(self, '_collected', []))
+        deadline = time.monotonic() + timeout_s
+        last, quiet_since = count(), time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - quiet_since < quiet_s:
+            self.executor.spin_once(timeout_sec=0.01)
+            if count() != last:
+                last, quiet_since = count(), time.monotonic()
 
     def wait_matched(self, topic, publishers=1, timeout_s=30.0):
         """Spin until our subscription to ``topic`` has matched that many publishers."""

@@ -194,7 +194,7 @@ def test_replaying_recorded_states_into_a_fresh_controller_gives_the_recorded_co
             replayer = graph.start('replayer', bag=str(bag), topics=['/joint_states'],
                                    lockstep_reply='/effort_controller/commands')
             assert peer.wait_until(lambda: replayer.poll() is not None, 120.0)
-            peer.spin_for(0.5)
+            peer.drain()
         finally:
             graph.stop()
             peer.close()
@@ -217,7 +217,7 @@ def test_timed_replay_keeps_the_recorded_timing_with_remapping(recorded, tmp_pat
                                    remap=['/joint_states=/replayed_states'], rate=4.0,
                                    start_offset_s=4.0)
             assert peer.wait_until(lambda: replayer.poll() is not None, 60.0)
-            peer.spin_for(0.3)
+            peer.drain()
         finally:
             graph.stop()
             peer.close()
