@@ -14,7 +14,6 @@ bench/results/bag.json.
 """
 
 import argparse
-import json
 import os
 import shutil
 import signal
@@ -26,6 +25,7 @@ import time
 from furuta_ros.analysis.bags import load_bag, run_metrics
 from furuta_ros.bag.writer import BagWriter
 from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, Process
+from provenance import write_results
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -122,15 +122,13 @@ def main():
         analysed = time.perf_counter() - tic
         print(f'a {args.bag_minutes:g}-minute 1 kHz bag ({len(run.t)} states, 3 topics): '
               f'analysed in {analysed:.2f} s (target < 10 s); writing it took {written:.1f} s')
-        results = {'command': 'make bench-bag', 'recorder_cpu_share': shares['recorder'],
+        results = {'recorder_cpu_share': shares['recorder'],
                    'take_floor_cpu_share': shares['take_floor'],
                    'plant_cpu_share': shares['plant_simulator'],
                    'controller_cpu_share': shares['controller'],
                    'recorded_states': shares['recorded_states'],
                    'analysis_wall_s': analysed, 'bag_states': len(run.t)}
-        os.makedirs(os.path.join(HERE, 'results'), exist_ok=True)
-        with open(os.path.join(HERE, 'results', 'bag.json'), 'w', encoding='utf-8') as handle:
-            json.dump(results, handle, indent=1)
+        write_results('bag', 'make bench-bag', results)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0

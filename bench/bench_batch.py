@@ -23,6 +23,7 @@ from furuta_ros.core.controllers import load_controller  # noqa: E402
 from furuta_ros.core.plant import PlantParams  # noqa: E402
 from furuta_ros.core.simulate import Scenario, simulate  # noqa: E402
 import numpy as np  # noqa: E402
+from provenance import write_results  # noqa: E402
 
 
 def main():
@@ -49,9 +50,7 @@ def main():
                          'single_s': single_s, 'speedup_per_run': per_single / per_batch,
                          'balanced': int(np.count_nonzero(batch['max_abs_q1'] < math.pi / 2))}
     print(json.dumps(figures, indent=2))
-    os.makedirs(os.path.join(os.path.dirname(__file__), 'results'), exist_ok=True)
-    with open(os.path.join(os.path.dirname(__file__), 'results', 'batch.json'), 'w') as out:
-        json.dump(figures, out, indent=2)
+    write_results('batch', 'make bench-batch', figures)
 
 
 if __name__ == '__main__':

@@ -13,7 +13,6 @@ Run: ``make bench-flood`` (``.venv/bin/python bench/bench_flood.py [DEPTH...]``,
 1 10 100).
 """
 
-import json
 import logging
 import math
 import os
@@ -27,6 +26,7 @@ import timeit
 from furuta_ros.core.contract import InvalidMessage, torque_from_command
 from furuta_ros.nodes.runtime import command_torque, ThrottledWarnings
 from furuta_ros.tools.graph import DomainLease, graph_environment, NodeSpec, Process
+from provenance import write_results
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -146,13 +146,7 @@ def main():
     for row in rows:
         print(f'{row["depth"]:>5}  {row["flood_sent"]:>10}  {row["zero_torque_s"]:>15.3f}  '
               f'{row["max_q1_deg"]:>14.2f}  {row["served_fraction"]:>15.3f}')
-    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=HERE,
-                            capture_output=True, text=True).stdout.strip()
-    out = os.path.join(HERE, 'results', 'flood.json')
-    with open(out, 'w', encoding='utf-8') as handle:
-        json.dump({'command': 'make bench-flood', 'date': time.strftime('%Y-%m-%d'),
-                   'commit': commit, 'rejection_cost_us': costs, 'rows': rows}, handle,
-                  indent=1)
+    out = write_results('flood', 'make bench-flood', {'rejection_cost_us': costs, 'rows': rows})
     print(f'wrote {out}')
 
 

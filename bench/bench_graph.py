@@ -16,7 +16,6 @@ Run: ``make bench-graph`` (``.venv/bin/python bench/bench_graph.py [--seconds S]
 """
 
 import argparse
-import json
 import os
 import re
 import subprocess
@@ -27,6 +26,7 @@ from furuta_ros.nodes.runtime import make_executor
 from furuta_ros.tools.graph import DDS_PROFILES, DomainLease, graph_environment, NodeSpec
 from furuta_ros.tools.graph import run_graph
 import numpy as np
+from provenance import write_results
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -208,18 +208,12 @@ def main():
     parser.add_argument('--executors', nargs='+', default=['events', 'single'],
                         choices=['events', 'single'])
     args = parser.parse_args()
-    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=HERE,
-                            capture_output=True, text=True).stdout.strip()
-    results = {'command': 'make bench-graph', 'date': time.strftime('%Y-%m-%d'),
-               'commit': commit, 'seconds': args.seconds, 'steps': args.steps,
-               'repeats': args.repeats}
+    results = {'seconds': args.seconds, 'steps': args.steps, 'repeats': args.repeats}
     for kind in args.executors:
         results[kind] = measure(kind, args.seconds, args.steps, args.repeats)
     for kind in args.executors:
         _print(kind, results[kind])
-    os.makedirs(os.path.join(HERE, 'results'), exist_ok=True)
-    with open(os.path.join(HERE, 'results', 'graph.json'), 'w', encoding='utf-8') as handle:
-        json.dump(results, handle, indent=1)
+    write_results('graph', 'make bench-graph', results)
     return 0
 
 

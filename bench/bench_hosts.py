@@ -13,7 +13,6 @@ Run: ``make bench-hosts`` (``.venv/bin/python bench/bench_hosts.py [--seconds S]
 """
 
 import argparse
-import datetime
 import json
 import os
 import subprocess
@@ -26,6 +25,7 @@ from test.hosts import Hosts, HostsUnavailable  # noqa: E402  (the repository's 
 
 from furuta_ros.core.params import config_dir  # noqa: E402
 from furuta_ros.tools.graph import DomainLease, graph_environment  # noqa: E402
+from provenance import write_results  # noqa: E402
 
 CASES = (('same host, shared memory', 'a', {}),
          ('same host, UDP only', 'a', {'udp_only': True}),
@@ -80,8 +80,7 @@ def main():
     if args.inside:
         inside(args.seconds, args.steps)
         return 0
-    results = {'command': 'make bench-hosts', 'seconds': args.seconds, 'steps': args.steps,
-               'date': datetime.date.today().isoformat(), 'cases': {}}
+    results = {'seconds': args.seconds, 'steps': args.steps, 'cases': {}}
     try:
         with Hosts('a', 'b') as hosts, DomainLease() as lease:
             for name, echo_host, options in CASES:
@@ -98,9 +97,7 @@ def main():
               f'{100 * figures["served_fraction"]:6.2f} %, lockstep '
               f'{figures["lockstep_steps_per_s"]:6.0f} steps/s '
               f'({figures["lockstep_steps_per_s"] / same["lockstep_steps_per_s"]:.2f} x)')
-    os.makedirs(os.path.join(HERE, 'results'), exist_ok=True)
-    with open(os.path.join(HERE, 'results', 'hosts.json'), 'w', encoding='utf-8') as handle:
-        json.dump(results, handle, indent=1)
+    write_results('hosts', 'make bench-hosts', results)
     return 0
 
 

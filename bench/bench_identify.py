@@ -24,6 +24,7 @@ from furuta_ros.core.excitation import ExcitationLaw, Signal  # noqa: E402
 from furuta_ros.core.plant import PlantParams  # noqa: E402
 from furuta_ros.core.simulate import Scenario, simulate  # noqa: E402
 import numpy as np  # noqa: E402
+from provenance import write_results  # noqa: E402
 
 # name -> (plant files, amplitude N m, centring kp, kd, substeps, the model's stiction speed)
 CASES = {
@@ -81,9 +82,7 @@ def main():
             'max_error_friction_percent': float(100.0 * np.max(error[5:])),
         }
         print(name, json.dumps(figures[name]), flush=True)
-    os.makedirs(os.path.join(os.path.dirname(__file__), 'results'), exist_ok=True)
-    with open(os.path.join(os.path.dirname(__file__), 'results', 'identify.json'), 'w') as out:
-        json.dump(figures, out, indent=2)
+    write_results('identify', 'make bench-identify', figures)
 
 
 if __name__ == '__main__':

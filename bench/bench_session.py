@@ -14,10 +14,8 @@ Run: ``make bench-session`` (``.venv/bin/python bench/bench_session.py [--second
 """
 
 import argparse
-import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -25,6 +23,7 @@ import time
 from furuta_ros.tools.run import COMPOSED, run_scenario
 from furuta_ros.tools.session import GraphSession
 import numpy as np
+from provenance import write_results
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASES = ('fresh processes', 'one session', 'one session, composed')
@@ -71,14 +70,8 @@ def main():
         wall = median[case]['wall_s']
         print(f'{case:<24} {wall:6.2f} s a run ({base / wall:.2f} x faster), loop '
               f'{median[case]["steps_per_s"]:6.0f} steps/s')
-    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=HERE,
-                            capture_output=True, text=True).stdout.strip()
-    results = {'command': 'make bench-session', 'date': time.strftime('%Y-%m-%d'),
-               'commit': commit, 'seconds': args.seconds, 'repeats': args.repeats,
-               'runs': figures, 'median': median}
-    os.makedirs(os.path.join(HERE, 'results'), exist_ok=True)
-    with open(os.path.join(HERE, 'results', 'session.json'), 'w', encoding='utf-8') as handle:
-        json.dump(results, handle, indent=1)
+    write_results('session', 'make bench-session', {
+        'seconds': args.seconds, 'repeats': args.repeats, 'runs': figures, 'median': median})
     return 0
 
 

@@ -10,9 +10,7 @@ closed loop pays for RK4 at 1 kHz).
 
 import argparse
 import io
-import json
 import math
-import os
 import sys
 import tempfile
 import time
@@ -21,6 +19,7 @@ from furuta_ros.analysis.paper import run_paper
 from furuta_ros.core.controllers import load_controller
 from furuta_ros.core.plant import PlantParams, rk4_step
 from furuta_ros.core.simulate import Scenario, simulate
+from provenance import write_results
 
 TARGET_REALTIME_FACTOR = 50.0
 
@@ -51,7 +50,7 @@ def main():
     args = parser.parse_args()
     plant = PlantParams.load()
     scenario = Scenario()
-    results = {'command': 'make bench', 'python': sys.version.split()[0]}
+    results = {'python': sys.version.split()[0]}
     baseline = best_of(args.repeats, lambda: plant_only(plant, scenario))
     for name in ('dual_ann', 'moreno', 'sicard', 'lqr'):
         controller = load_controller(name, scenario.dt_s, plant)
@@ -72,10 +71,7 @@ def main():
             results['experiment_paper_wall_s'] = time.perf_counter() - tic
         print(f'experiment paper (66 runs, report, figures): '
               f'{results["experiment_paper_wall_s"]:.1f} s')
-    os.makedirs(os.path.join(os.path.dirname(__file__), 'results'), exist_ok=True)
-    path = os.path.join(os.path.dirname(__file__), 'results', 'latest.json')
-    with open(path, 'w', encoding='utf-8') as handle:
-        json.dump(results, handle, indent=1)
+    write_results('latest', 'make bench', results)
     return 0 if math.isfinite(factor) else 1
 
 
