@@ -163,6 +163,15 @@ def lease(domain_id):
     return _FirstFreeLease(domain_id)
 
 
+def running(pid):
+    """Return whether process ``pid`` runs (a zombie no init has reaped yet does not)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as handle:
+            return handle.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
 # A loop that sleeps 1 ms and prints every gap of more than 5 ms between two wake-ups, in wall
 # time. On this project's CI machine (a virtual machine) such gaps come from the host stopping
 # every process at once for 30-100 ms a few times a second (docs/hardware.md).

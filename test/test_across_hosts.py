@@ -25,7 +25,7 @@ from furuta_ros.tools.graph import executable, graph_environment
 import numpy as np
 import pytest
 
-from .graph_helpers import lease, next_domain
+from .graph_helpers import lease, next_domain, running
 from .hosts import Hosts, HostsUnavailable
 
 pytestmark = pytest.mark.graph
@@ -320,15 +320,6 @@ def test_unplugging_the_laptop_stops_the_robots_motor_within_the_drivers_watchdo
     late = stamps_ns > unplugged[1] + int((driver['command_timeout_s'] + 0.01) * 1e9)
     assert np.sum(late) > 1000 and np.all(run.applied[late, 0] == 0.0), (
         run.applied[late, 0][:20])
-
-
-def running(pid):
-    """Return whether process ``pid`` runs (a zombie no init has reaped yet does not)."""
-    try:
-        with open(f'/proc/{pid}/stat', encoding='utf-8') as handle:
-            return handle.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except FileNotFoundError:
-        return False
 
 
 def test_the_hosts_are_removed_with_what_ran_in_them_when_a_test_fails():

@@ -28,7 +28,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .graph_helpers import lease, next_domain, Peer
+from .graph_helpers import lease, next_domain, Peer, running
 from .ros2_tools import colcon_build, Command, require, ros2, ros2_environment
 from .ros2_tools import unclean_lines
 
@@ -345,7 +345,7 @@ def test_launch_ros_composes_plant_and_controller_into_one_container(
     # shutdown joins that thread (launch_ros/ros_adapters.py:77 and :88, launch_ros 0.26.6).
     pid = int(re.search(r'\[container-1\]: process started with pid \[(\d+)\]', log).group(1))
     sent = launch.interrupt(signal.SIGINT)
-    while _alive(pid) and time.monotonic() - sent < 10.0:
+    while running(pid) and time.monotonic() - sent < 10.0:
         time.sleep(0.002)
     container_took = time.monotonic() - sent
     code = launch.wait(30.0)
@@ -357,15 +357,6 @@ def test_launch_ros_composes_plant_and_controller_into_one_container(
     assert 'unloaded /controller (uid 1): exit 0' in log
     print(f'Ctrl-C: the container exited after {container_took:.3f} s, the launch after '
           f'{launch_took:.3f} s')
-
-
-def _alive(pid):
-    """Return whether process ``pid`` runs (a zombie not yet reaped does not)."""
-    try:
-        with open(f'/proc/{pid}/stat', encoding='utf-8') as handle:
-            return handle.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except FileNotFoundError:
-        return False
 
 
 def _lifecycle_set(env, commands, peer, transition):

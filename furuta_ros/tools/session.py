@@ -137,13 +137,17 @@ class GraphSession:
         return self.containers[role]
 
     def _wait_for_service(self, container, client, timeout_s):
+        self._wait_until(container, client.service_is_ready, f'no {client.srv_name}',
+                         timeout_s, lambda: self.collector.spin_for(0.05))
+
+    def _wait_until(self, container, ready, missing, timeout_s, spin):
+        """Spin until ``ready()``; SessionError once the container exits or time is up."""
         deadline = time.monotonic() + timeout_s
-        while not client.service_is_ready():
+        while not ready():
             self._check_alive(container)
             if time.monotonic() > deadline:
-                raise SessionError(f'{container.name}: no {client.srv_name} within '
-                                   f'{timeout_s:g} s')
-            self.collector.spin_for(0.05)
+                raise SessionError(f'{container.name}: {missing} within {timeout_s:g} s')
+            spin()
 
     def _check_alive(self, container):
         code = container.process.poll()
@@ -155,13 +159,8 @@ class GraphSession:
     def _call(self, container, client, request, timeout_s=LOAD_TIMEOUT_S):
         self._wait_for_service(container, client, timeout_s)
         future = client.call_async(request)
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            self._check_alive(container)
-            if time.monotonic() > deadline:
-                raise SessionError(f'{container.name}: no answer from {client.srv_name} '
-                                   f'within {timeout_s:g} s')
-            self.collector.executor.spin_once(timeout_sec=0.01)
+        self._wait_until(container, future.done, f'no answer from {client.srv_name}',
+                         timeout_s, lambda: self.collector.executor.spin_once(timeout_sec=0.01))
         return future.result()
 
     def _load(self, spec, container):
