@@ -16,6 +16,7 @@ timeout) leaves its namespaces: the next ``Hosts.__enter__`` removes those whose
 ``HostsUnavailable`` says why, and the tests skip with that reason.
 """
 
+import importlib.util
 import itertools
 import os
 import re
@@ -114,6 +115,25 @@ class Hosts:
         for namespace in reversed(self._created):
             _delete(namespace)
         self._created.clear()
+
+
+def clock_offset(env, offset_s):
+    """
+    Return ``env`` for a process whose system clock reads ``offset_s`` off the host's.
+
+    libfaketime (requirements-test.txt) preloaded: CLOCK_REALTIME, the clock of the stamps
+    (rcutils' system time, Python's time.time), reads ``offset_s`` seconds off; the monotonic
+    clocks stay true (DONT_FAKE_MONOTONIC), as on a computer whose wall clock alone is set
+    wrong. Every process started with it on a host is that host's clock.
+    """
+    spec = importlib.util.find_spec('libfaketime')
+    if spec is None:
+        raise RuntimeError('libfaketime is not installed (requirements-test.txt)')
+    library = os.path.join(spec.submodule_search_locations[0], 'vendor', 'libfaketime', 'src',
+                           'libfaketime.so.1')
+    preload = ':'.join(filter(None, (library, env.get('LD_PRELOAD'))))
+    return {**env, 'LD_PRELOAD': preload, 'FAKETIME': f'{offset_s:+.6f}',
+            'DONT_FAKE_MONOTONIC': '1'}
 
 
 _OURS = re.compile(r'fr(\d+)x\d+')

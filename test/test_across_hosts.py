@@ -9,6 +9,7 @@ the default multicast, unicast peers (ROS_STATIC_PEERS) and a Fast DDS discovery
 
 import glob
 import os
+import re
 import shutil
 import signal
 import string
@@ -26,7 +27,7 @@ import numpy as np
 import pytest
 
 from .graph_helpers import lease, next_domain, running
-from .hosts import Hosts, HostsUnavailable
+from .hosts import clock_offset, Hosts, HostsUnavailable
 
 pytestmark = pytest.mark.graph
 
@@ -104,17 +105,21 @@ def server_environment():
     return env
 
 
-def run_across(hosts, specs, env, log_dir, timeout_s=120.0, meanwhile=None):
+def run_across(hosts, specs, env, log_dir, timeout_s=120.0, meanwhile=None, clocks=None):
     """
     Start each node on its host, the plant last; wait for the plant and the recorder.
 
-    ``meanwhile(plant process)``, if given, runs once the plant has started.
+    ``meanwhile(plant process)``, if given, runs once the plant has started. ``clocks``:
+    {host: offset in s} of the hosts whose system clock is set off (hosts.clock_offset).
+    Return {node: exit code, None while it runs} and {node: its process}.
     """
     started = {}
     for spec in sorted(specs, key=lambda spec: spec.name == 'plant_simulator'):
+        host = PLACEMENT[spec.name]
         log = open(os.path.join(log_dir, f'{spec.name}.log'), 'w', encoding='utf-8')
+        host_env = env if host not in (clocks or {}) else clock_offset(env, clocks[host])
         started[spec.name] = hosts.popen(
-            PLACEMENT[spec.name], executable(spec.name) + spec.ros_arguments(log_dir), env=env,
+            host, executable(spec.name) + spec.ros_arguments(log_dir), env=host_env,
             stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     if meanwhile is not None:
         meanwhile(started['plant_simulator'])
@@ -122,7 +127,7 @@ def run_across(hosts, specs, env, log_dir, timeout_s=120.0, meanwhile=None):
     for name in ('plant_simulator', 'recorder'):  # the recorder closes its bag once idle
         while started[name].poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
-    return {name: process.poll() for name, process in started.items()}
+    return {name: process.poll() for name, process in started.items()}, started
 
 
 def log_of(log_dir, name):
@@ -143,7 +148,7 @@ def test_a_lockstep_run_across_three_hosts_equals_the_offline_simulator(hosts, m
     specs = sim_graph('nominal', mode='lockstep', duration_s=2.0, record=str(bag))
     with lease(next_domain()) as held:
         env = discovery_environment(mode, hosts, held.domain_id, log_dir)
-        codes = run_across(hosts, specs, env, log_dir)
+        codes, _ = run_across(hosts, specs, env, log_dir)
     logs = {spec.name: log_of(log_dir, spec.name) for spec in specs}
     assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (
         codes, logs['plant_simulator'][-2000:], logs['recorder'][-2000:])
@@ -163,7 +168,7 @@ def realtime_run(hosts, tmp_path, duration_s, meanwhile=None):
     specs = sim_graph('nominal', mode='realtime', duration_s=duration_s, record=str(bag))
     with lease(next_domain()) as held:
         env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
-        codes = run_across(hosts, specs, env, log_dir, meanwhile=meanwhile)
+        codes, _ = run_across(hosts, specs, env, log_dir, meanwhile=meanwhile)
     assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (
         codes, log_of(log_dir, 'plant_simulator')[-2000:], log_of(log_dir, 'recorder')[-2000:])
     plant = next(spec for spec in specs if spec.name == 'plant_simulator')
@@ -209,6 +214,81 @@ def test_unplugging_the_controllers_host_zeroes_the_torque_within_the_watchdog(
     late = stamps_ns > unplugged[1] + int((watchdog_s + 2 * PERIOD_S) * 1e9)
     assert np.sum(late) > 1000 and np.all(run.applied[late, 0] == 0.0), (
         (unplugged[1] - unplugged[0]) * 1e-6, run.applied[late, 0][:20])
+
+
+# The robot computer's clock set off the laptop's and the logger's (which share the true one):
+# behind by far more than a run's latency, and ahead by more than the controller's tolerance
+# (plausible.stamp_ahead_s, 0.05 s).
+ROBOT_BEHIND_S, ROBOT_AHEAD_S = -2.0, 0.2
+
+
+def state_latencies_s(bag):
+    """Return each recorded state's log time minus its stamp, s: the recorder's clock's view."""
+    from mcap.reader import make_reader
+    from furuta_ros.core.cdr import read_joint_state
+    (path,) = glob.glob(os.path.join(str(bag), '*.mcap'))
+    with open(path, 'rb') as handle:
+        return np.array([(message.log_time - read_joint_state(message.data).stamp_ns) * 1e-9
+                         for _, _, message in make_reader(handle).iter_messages(
+                             topics=['/joint_states'])])
+
+
+@pytest.mark.realtime
+def test_a_robot_clock_behind_the_laptops_leaves_the_control_and_the_pulse_as_they_were(
+        hosts, tmp_path):
+    """
+    The robot computer's clock 2 s behind the laptop's: the disturbed run, 6 s in realtime.
+
+    The controller computes with the differences of the stamps; the plant's watchdog ages a
+    command by the robot's clock at its arrival; the injector times the pulse from the plant's
+    first stamp. So the run balances, the pulse lands 5 s into the plant's time, and only the
+    bag, logged at the logger's clock, shows the offset: log time minus stamp is 2 s.
+    """
+    log_dir, bag = str(tmp_path / 'logs'), tmp_path / 'bag'
+    os.makedirs(log_dir)
+    specs = sim_graph('disturbed', mode='realtime', duration_s=6.0, record=str(bag))
+    with lease(next_domain()) as held:
+        env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
+        codes, _ = run_across(hosts, specs, env, log_dir, clocks={'robot': ROBOT_BEHIND_S})
+    assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (
+        codes, log_of(log_dir, 'plant_simulator')[-2000:], log_of(log_dir, 'recorder')[-2000:])
+    run = load_bag(str(bag))
+    assert len(run.t) == 6001, len(run.t)
+    before_pulse = (run.t > 4.0) & (run.t < 5.0)
+    assert np.max(np.abs(run.state[before_pulse, 1])) < 0.1  # balanced
+    assert np.mean(run.applied[1:, 0] != 0.0) > 0.99  # commanded, period by period
+    pulsed = run.t[run.applied[:, 1] != 0.0]
+    # From 5 s of the plant's time for 0.1 s: the injector's origin is the first stamp it saw.
+    assert 5.0 <= pulsed[0] < 5.05 and abs(pulsed[-1] - pulsed[0] - 0.1) < 0.005, pulsed
+    latency = np.median(state_latencies_s(bag))
+    print(f'robot clock {ROBOT_BEHIND_S:+g} s: pulse from {pulsed[0]:.4f} s for {len(pulsed)} '
+          f'states; log time minus stamp {latency:.4f} s at the median')
+    assert -ROBOT_BEHIND_S < latency < -ROBOT_BEHIND_S + 0.1, latency
+
+
+@pytest.mark.realtime
+def test_a_robot_clock_ahead_of_the_laptops_has_every_state_refused(hosts, tmp_path):
+    """
+    The robot computer's clock 0.2 s ahead of the laptop's, beyond ``plausible.stamp_ahead_s``.
+
+    The controller refuses every state as stamped ahead of its clock, says so, and commands
+    nothing: the plant applies zero torque throughout (docs/ros2.md, "Clocks").
+    """
+    log_dir, bag = str(tmp_path / 'logs'), tmp_path / 'bag'
+    os.makedirs(log_dir)
+    specs = sim_graph('nominal', mode='realtime', duration_s=3.0, record=str(bag))
+    with lease(next_domain()) as held:
+        env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
+        codes, started = run_across(hosts, specs, env, log_dir, clocks={'robot': ROBOT_AHEAD_S})
+        started['controller'].send_signal(signal.SIGINT)
+        started['controller'].wait(timeout=20)
+    log = log_of(log_dir, 'controller')
+    assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (codes, log[-2000:])
+    assert "s ahead of this node's clock (tolerance 0.05 s)" in log, log[-2000:]
+    assert 'done: published=0 commands' in log, log[-2000:]
+    print(re.search(r'done: published=.*', log).group(0))
+    run = load_bag(str(bag))
+    assert len(run.t) > 1000 and np.all(run.applied[:, 0] == 0.0), run.applied[:20, 0]
 
 
 # A talker and a listener for the transport test. The listener says 'ready' at its first
