@@ -13,6 +13,7 @@ import math
 import os
 import re
 import signal
+import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -29,7 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .graph_helpers import lease, next_domain, Peer, running
-from .ros2_tools import colcon_build, Command, require, ros2, ros2_environment
+from .ros2_tools import colcon_build, Command, require, ROOT, ros2, ros2_environment
 from .ros2_tools import unclean_lines
 
 # One xdist worker for the module: its module-scoped fixture is built once.
@@ -793,3 +794,107 @@ def test_the_self_test_refuses_to_configure_a_robot_wired_the_other_way(
     log = _ctrl_c_ends_cleanly(launch)
     assert 'configure failed: self-test:' in log and 'pendulum_sign is reversed' in log, (
         log[-3000:])
+
+
+# docs/ros2.md, "Two computers": what the test puts in place of the page's placeholders (each
+# must be on the page, once) and the emulated robot the driver's line talks to.
+TWO_COMPUTER_PLACEHOLDERS = ('ROS_DOMAIN_ID=30', '192.168.1.10', '192.168.1.20', '/dev/ttyACM0')
+DISCOVERY_VARIABLES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+                       'ROS_DISCOVERY_SERVER', 'ROS_LOCALHOST_ONLY')  # the page sets its own
+HELD_AT_DEG = 10.0  # the robot held by hand 10 deg from upright, inside the torque gate's window
+TWO_COMPUTERS_S = 15.0
+CAUGHT_DEG = 5.0  # let go at 10 deg, caught: 0.01 deg after 15 s (2026-12-24)
+
+
+def two_computer_commands():
+    """Return docs/ros2.md's two-computer block, split at its comments: both, robot, laptop."""
+    with open(os.path.join(ROOT, 'docs', 'ros2.md'), encoding='utf-8') as handle:
+        section = handle.read().split('## Two computers', 1)[1]
+    block = section.split('```sh\n', 1)[1].split('```', 1)[0]
+    parts, current = {}, None
+    for line in block.splitlines():
+        if line.startswith('# '):
+            current = next(name for name in ('both', 'robot', 'laptop') if name in line)
+            parts[current] = []
+        else:
+            parts[current].append(line)
+    return {name: '\n'.join(lines) + '\n' for name, lines in parts.items()}
+
+
+def _the_robot_held(port):
+    """fake_device on ``port``: the robot, its pendulum held HELD_AT_DEG from upright."""
+    return (f'ros2 run furuta_ros fake_device --ros-args -p port:={port} '
+            f'-p hold_until_torque:=true '
+            f'-p "initial_positions_rad:=[0.0, {math.radians(HELD_AT_DEG)!r}]"\n')
+
+
+@pytest.mark.alone
+def test_the_two_computer_commands_of_the_docs_run_across_two_hosts(workspace, tmp_path):
+    """
+    docs/ros2.md's robot-and-laptop lines, typed as they are, on two emulated hosts.
+
+    Each host runs the page's shell lines (static peers) against a colcon build; the page's
+    placeholders (the domain, the two addresses, the serial port) become the test's own; the
+    robot is fake_device, held by hand 10 deg from upright, started before the driver's line.
+    The laptop's controller takes the robot's states and commands the robot across the link:
+    the robot's LQR catches the pendulum and holds it, and the driver reports no fault.
+    """
+    from .hosts import Hosts, HostsUnavailable
+    parts = two_computer_commands()
+    assert set(parts) == {'both', 'robot', 'laptop'}, parts
+    page = ''.join(parts.values())
+    assert all(page.count(text) == 1 for text in TWO_COMPUTER_PLACEHOLDERS), page
+    port = tmp_path / 'ttyACM0'
+    try:
+        hosts = Hosts('robot', 'laptop').__enter__()
+    except HostsUnavailable as error:
+        pytest.skip(str(error))
+    try:
+        with lease(next_domain()) as held:
+            own = dict(zip(TWO_COMPUTER_PLACEHOLDERS, (
+                f'ROS_DOMAIN_ID={held.domain_id}', hosts.addresses['robot'],
+                hosts.addresses['laptop'], str(port))))
+
+            def typed(text):
+                for placeholder, value in own.items():
+                    text = text.replace(placeholder, value)
+                return text
+            # The robot (fake_device, a user's own terminal) first; the page's lines after.
+            scripts = {'device': typed(parts['both']) + _the_robot_held(port),
+                       'robot': f'while [ ! -e {port} ]; do sleep 0.1; done\n'
+                       + typed(parts['both']) + typed(parts['robot']),
+                       'laptop': typed(parts['both']) + typed(parts['laptop'])}
+            env = {k: v for k, v in workspace.items() if k not in DISCOVERY_VARIABLES}
+            started = {}
+            for name, script in scripts.items():
+                (tmp_path / f'{name}.sh').write_text(script)
+                log = open(tmp_path / f'{name}.log', 'w', encoding='utf-8')
+                started[name] = hosts.popen('laptop' if name == 'laptop' else 'robot',
+                                            ['bash', str(tmp_path / f'{name}.sh')],
+                                            env=env, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, cwd=str(tmp_path))
+            time.sleep(TWO_COMPUTERS_S)
+            echo = subprocess.run(hosts.command('robot', ['bash', '-c', typed(parts['both']) + (
+                'ros2 topic echo --once --field position /fake_device/true_state '
+                'sensor_msgs/msg/JointState')]), env=env, capture_output=True, text=True,
+                timeout=60)
+            for name in ('laptop', 'robot', 'device'):  # Ctrl-C in each terminal, in turn
+                os.killpg(started[name].pid, signal.SIGINT)
+                started[name].wait(timeout=30)
+    finally:
+        hosts.__exit__(None, None, None)
+    logs = {name: (tmp_path / f'{name}.log').read_text() for name in started}
+    assert all(process.returncode == 0 for process in started.values()), logs
+    assert all(unclean_lines(log) == [] for log in logs.values()), logs
+    published = re.search(r'done: published=(\d+) commands, \d+ internals, rejected=(\d+)',
+                          logs['laptop'])
+    assert published and int(published.group(1)) > 1000, logs['laptop'][-3000:]
+    done = re.search(r'\[hardware_driver\]: done: .*faults=(\S*)', logs['robot'])
+    assert done and done.group(1) == '', logs['robot'][-3000:]
+    numbers = re.findall(r'-?\d+\.\d*(?:e[-+]?\d+)?', echo.stdout)  # [q0, q1], as YAML
+    assert len(numbers) == 2, (echo.stdout, echo.stderr)
+    q1 = float(numbers[1])
+    from_upright_deg = math.degrees(abs(math.remainder(q1, 2.0 * math.pi)))
+    print(f'two computers: {published.group(1)} commands, pendulum {from_upright_deg:.2f} deg '
+          f'from upright after {TWO_COMPUTERS_S:g} s')
+    assert from_upright_deg < CAUGHT_DEG, (echo.stdout, logs['robot'][-2000:])  # caught, held
