@@ -96,14 +96,29 @@ class Peer:
             self.executor.spin_once(timeout_sec=0.02)
         return predicate()
 
-    def call(self, srv_type, name, request, timeout_s=10.0):
-        """Call a service and return its response (None on timeout)."""
+    def call(self, srv_type, name, request, timeout_s=10.0, resend_after_s=None):
+        """
+        Call a service and return its response (None on timeout).
+
+        ``resend_after_s``, for a request that may be sent twice (a refusal, a query): send it
+        again after that long without an answer, until ``timeout_s``. A server that has not yet
+        matched a new client's response reader drops its answer, as rmw_fastrtps logs it
+        ("failed to send response (timeout): client will not receive response",
+        rmw_response.cpp:153 of the Jazzy wheel): on a loaded host the first call of a client
+        made just after the server appeared can get no answer at all.
+        """
         client = self.node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout_s):
             return None
-        future = client.call_async(request)
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-        return future.result()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            future = client.call_async(request)
+            wait_s = max(0.0, deadline - time.monotonic())
+            self.executor.spin_until_future_complete(
+                future, timeout_sec=min(wait_s, resend_after_s or wait_s))
+            if future.done() or time.monotonic() >= deadline or resend_after_s is None:
+                return future.result()
+            client.remove_pending_request(future)
 
     def close(self):
         """Destroy the node and shut its context down."""

@@ -287,6 +287,10 @@ def test_a_recorder_refuses_an_existing_bag_in_one_line(graph, tmp_path):
     assert 'exists already' in process.log().splitlines()[-1]
 
 
+# A lifecycle call without an answer this long is sent again (graph_helpers.Peer.call).
+RESEND_AFTER_S = 2.0
+
+
 def test_an_unavailable_lifecycle_transition_is_refused_and_the_driver_runs_on(graph, peer):
     driver = graph.start('hardware_driver', port='/dev/furuta_no_such_port')
     assert peer.wait_until(
@@ -295,12 +299,15 @@ def test_an_unavailable_lifecycle_transition_is_refused_and_the_driver_runs_on(g
     for transition_id in (3, 4):  # activate and deactivate, while unconfigured
         request = ChangeState.Request()
         request.transition.id = transition_id
-        response = peer.call(ChangeState, '/hardware_driver/change_state', request)
+        response = peer.call(ChangeState, '/hardware_driver/change_state', request,
+                             resend_after_s=RESEND_AFTER_S)  # refused again if sent twice
         assert response is not None and not response.success
     request = ChangeState.Request()
     request.transition.label = 'configure'
-    response = peer.call(ChangeState, '/hardware_driver/change_state', request)
-    assert not response.success  # the port does not exist: a failed configure, no crash
+    response = peer.call(ChangeState, '/hardware_driver/change_state', request,
+                         resend_after_s=RESEND_AFTER_S)  # fails again if sent twice
+    # The port does not exist: a failed configure, no crash.
+    assert response is not None and not response.success
     peer.spin_for(0.5)
     assert driver.poll() is None
     log = driver.log()
