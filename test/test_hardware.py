@@ -22,7 +22,8 @@ from furuta_ros.hardware.exchange import AnswerEstimator, ExchangeLoop, Exchange
 from furuta_ros.hardware.exchange import make_observer
 from furuta_ros.hardware.link import DeviceClient, LinkError, open_pty, SerialLink
 from furuta_ros.hardware.safety import DriverLimits, SafetySupervisor, state_from_answer
-from furuta_ros.hardware.scheduling import set_cpu_affinity, set_realtime_priority
+from furuta_ros.hardware.scheduling import drop_realtime_priority, set_cpu_affinity
+from furuta_ros.hardware.scheduling import set_realtime_priority
 from furuta_ros.hardware.selftest import run_self_test, SelfTestError, SelfTestSettings
 import numpy as np
 import pytest
@@ -283,6 +284,12 @@ def _in_child(request, value, answer):
                  [os.sched_getaffinity(int(tid)) for tid in os.listdir('/proc/self/task')]))
 
 
+def fifo_then_dropped(priority):
+    """Ask for SCHED_FIFO at ``priority``, then drop it as the exchange loop does at its end."""
+    done, message = set_realtime_priority(priority)
+    return done, f'{message}; had {drop_realtime_priority()}'
+
+
 def in_child(request, value):
     """
     Call ``request(value)`` in a fresh process; return what it got.
@@ -312,6 +319,10 @@ def test_the_exchange_loop_asks_for_sched_fifo_and_says_what_it_got():
     assert not done and 'realtime priority 100 refused' in message
     assert policy == os.SCHED_OTHER
     assert set_realtime_priority(0) == (False, 'normal scheduling')
+    # The loop's end (run_exchange): back to normal scheduling before the process exits.
+    done, message, policy, priority, _ = in_child(fifo_then_dropped, 50)
+    assert message.endswith('had SCHED_FIFO' if done else 'had normal scheduling'), message
+    assert (policy, priority) == (os.SCHED_OTHER, 0)
 
 
 @pytest.mark.realtime

@@ -42,7 +42,7 @@ from typing import Optional
 from . import protocol
 from .link import DeviceClient, LinkError, SerialLink
 from .safety import DriverLimits, SafetySupervisor, state_from_answer
-from .scheduling import set_cpu_affinity, set_realtime_priority
+from .scheduling import drop_realtime_priority, set_cpu_affinity, set_realtime_priority
 from .selftest import run_self_test, SelfTestError, SelfTestSettings
 from ..core.motor import MotorParams
 from ..core.observer import ObserverNoise, StateObserver
@@ -488,6 +488,9 @@ def run_exchange(settings, inbox, outbox):
         loop.run(inbox)
     finally:
         loop._release()
+        # Zero duty is sent: the rest (the report, the exit) runs at normal priority, or a
+        # fake device pinned to this core at a lower one stalls and applies no zero.
+        drop_realtime_priority()
         send(('status', loop.status()))
         outbox.close()
 

@@ -26,6 +26,22 @@ def set_realtime_priority(priority):
     return True, f'SCHED_FIFO, priority {priority}'
 
 
+def drop_realtime_priority() -> str:
+    """
+    Return the calling thread to normal scheduling (SCHED_OTHER); return the policy it had.
+
+    For a real-time loop that has ended: what its process does next (report, exit, the
+    interpreter's teardown) must not hold its core at SCHED_FIFO over the threads it shares it
+    with, a fake device's loop at a lower priority among them.
+    """
+    had = 'SCHED_FIFO' if os.sched_getscheduler(0) == os.SCHED_FIFO else 'normal scheduling'
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass  # already normal, or not Linux
+    return had
+
+
 def set_cpu_affinity(cpu):
     """
     Pin every thread of the calling process, and those it starts later, to core ``cpu``.
