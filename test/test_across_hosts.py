@@ -157,28 +157,29 @@ def test_a_lockstep_run_across_three_hosts_equals_the_offline_simulator(hosts, m
     assert row['max_deviation_from_offline_rad'] < 1e-9, row
 
 
-def realtime_run(hosts, tmp_path, duration_s, meanwhile=None):
+def realtime_run(hosts, tmp_path, duration_s, meanwhile=None, scenario='nominal', clocks=None):
     """
-    Run the nominal scenario in realtime across the hosts (multicast).
+    Run ``scenario`` in realtime across the hosts (multicast); ``clocks`` as run_across's.
 
-    Return the bag, its BagRun and the parameters the plant ran with.
+    Return the bag, its BagRun, the parameters the plant ran with and {node: its process}.
     """
     log_dir, bag = str(tmp_path / 'logs'), tmp_path / 'bag'
     os.makedirs(log_dir)
-    specs = sim_graph('nominal', mode='realtime', duration_s=duration_s, record=str(bag))
+    specs = sim_graph(scenario, mode='realtime', duration_s=duration_s, record=str(bag))
     with lease(next_domain()) as held:
         env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
-        codes, _ = run_across(hosts, specs, env, log_dir, meanwhile=meanwhile)
+        codes, started = run_across(hosts, specs, env, log_dir, meanwhile=meanwhile,
+                                    clocks=clocks)
     assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (
         codes, log_of(log_dir, 'plant_simulator')[-2000:], log_of(log_dir, 'recorder')[-2000:])
     plant = next(spec for spec in specs if spec.name == 'plant_simulator')
-    return bag, load_bag(str(bag)), plant.parameters()
+    return bag, load_bag(str(bag)), plant.parameters(), started
 
 
 @pytest.mark.realtime
 def test_a_realtime_run_across_three_hosts_balances(hosts, tmp_path):
     """5 s at 1 kHz across the hosts, from 30 deg: balanced, every state in the bag."""
-    bag, run, _ = realtime_run(hosts, tmp_path, 5.0)
+    bag, run, _, _ = realtime_run(hosts, tmp_path, 5.0)
     (row,) = analyze(str(bag), str(tmp_path / 'analysis'), figures=False)
     assert not row['fell'], row
     assert len(run.t) == 5001 and np.max(np.abs(run.state[-1000:, 1])) < 0.1
@@ -204,7 +205,7 @@ def test_unplugging_the_controllers_host_zeroes_the_torque_within_the_watchdog(
         hosts.link('laptop', up=False)  # an ip process: the cable is out once it returns
         unplugged.append(time.time_ns())
 
-    _, run, plant = realtime_run(hosts, tmp_path, 8.0, meanwhile=unplug_later)
+    _, run, plant, _ = realtime_run(hosts, tmp_path, 8.0, meanwhile=unplug_later)
     watchdog_s = plant['command_timeout_s']
     stamps_ns = run.start_ns + np.round(run.t * 1e9).astype(np.int64)
     before = stamps_ns < unplugged[0]
@@ -244,15 +245,8 @@ def test_a_robot_clock_behind_the_laptops_leaves_the_control_and_the_pulse_as_th
     first stamp. So the run balances, the pulse lands 5 s into the plant's time, and only the
     bag, logged at the logger's clock, shows the offset: log time minus stamp is 2 s.
     """
-    log_dir, bag = str(tmp_path / 'logs'), tmp_path / 'bag'
-    os.makedirs(log_dir)
-    specs = sim_graph('disturbed', mode='realtime', duration_s=6.0, record=str(bag))
-    with lease(next_domain()) as held:
-        env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
-        codes, _ = run_across(hosts, specs, env, log_dir, clocks={'robot': ROBOT_BEHIND_S})
-    assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (
-        codes, log_of(log_dir, 'plant_simulator')[-2000:], log_of(log_dir, 'recorder')[-2000:])
-    run = load_bag(str(bag))
+    bag, run, _, _ = realtime_run(hosts, tmp_path, 6.0, scenario='disturbed',
+                                  clocks={'robot': ROBOT_BEHIND_S})
     assert len(run.t) == 6001, len(run.t)
     before_pulse = (run.t > 4.0) & (run.t < 5.0)
     assert np.max(np.abs(run.state[before_pulse, 1])) < 0.1  # balanced
@@ -274,20 +268,13 @@ def test_a_robot_clock_ahead_of_the_laptops_has_every_state_refused(hosts, tmp_p
     The controller refuses every state as stamped ahead of its clock, says so, and commands
     nothing: the plant applies zero torque throughout (docs/ros2.md, "Clocks").
     """
-    log_dir, bag = str(tmp_path / 'logs'), tmp_path / 'bag'
-    os.makedirs(log_dir)
-    specs = sim_graph('nominal', mode='realtime', duration_s=3.0, record=str(bag))
-    with lease(next_domain()) as held:
-        env = discovery_environment('multicast', hosts, held.domain_id, log_dir)
-        codes, started = run_across(hosts, specs, env, log_dir, clocks={'robot': ROBOT_AHEAD_S})
-        started['controller'].send_signal(signal.SIGINT)
-        started['controller'].wait(timeout=20)
-    log = log_of(log_dir, 'controller')
-    assert codes['plant_simulator'] == 0 and codes['recorder'] == 0, (codes, log[-2000:])
+    _, run, _, started = realtime_run(hosts, tmp_path, 3.0, clocks={'robot': ROBOT_AHEAD_S})
+    started['controller'].send_signal(signal.SIGINT)
+    started['controller'].wait(timeout=20)
+    log = log_of(str(tmp_path / 'logs'), 'controller')
     assert "s ahead of this node's clock (tolerance 0.05 s)" in log, log[-2000:]
     assert 'done: published=0 commands' in log, log[-2000:]
     print(re.search(r'done: published=.*', log).group(0))
-    run = load_bag(str(bag))
     assert len(run.t) > 1000 and np.all(run.applied[:, 0] == 0.0), run.applied[:20, 0]
 
 
