@@ -1,16 +1,26 @@
 """Runs through a graph started once (tools/session.py) against runs through fresh processes."""
 
+import concurrent.futures
 import os
 import subprocess
 import sys
+import threading
+import time
 
 from furuta_ros.analysis.bags import load_bag
+from furuta_ros.core.contract import COMMAND_TOPIC, JOINT_NAMES, STATE_TOPIC
+from furuta_ros.tools.graph import executable, graph_environment, Process
 from furuta_ros.tools.run import COMPOSED, run_scenario
-from furuta_ros.tools.session import GraphSession, SessionError
+from furuta_ros.tools.session import _last_words, GraphSession, SessionError
 import numpy as np
 import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-from .graph_helpers import next_domain
+from .graph_helpers import next_domain, Peer
+from .ros2_tools import unclean_lines
 
 pytestmark = pytest.mark.graph
 
@@ -148,3 +158,85 @@ def test_without_composition_interfaces_several_scenarios_run_as_processes(tmp_p
                               capture_output=True, text=True, timeout=60, env=env)
     assert composed.returncode == 2
     assert '--compose needs component containers' in composed.stderr.strip().splitlines()[-1]
+
+
+def _flood_states(domain_id, stop):
+    """Publish states as fast as this thread can until ``stop`` is set; return how many."""
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = rclpy.create_node('state_flood', context=context)
+    publisher = node.create_publisher(JointState, STATE_TOPIC, 10)
+    sent = 0
+    try:
+        while not stop.is_set():
+            msg = JointState(name=list(JOINT_NAMES), position=[0.0, 0.01],
+                             velocity=[0.0, 0.0], effort=[0.0, 0.0])
+            msg.header.stamp = node.get_clock().now().to_msg()
+            publisher.publish(msg)
+            sent += 1
+            time.sleep(0.0002)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return sent
+
+
+def test_a_node_unloaded_amid_its_messages_leaves_the_container_serving(tmp_path):
+    """
+    The controller, loaded and unloaded 20 times while states stream in, never kills its host.
+
+    Each state the controller takes it answers with a command: a state taken after the node's
+    publisher was destroyed would raise in the container's executor and end the process.
+    """
+    from composition_interfaces.srv import ListNodes, LoadNode, UnloadNode
+    domain_id = next_domain()
+    env = graph_environment(domain_id)
+    container = Process(None, env, str(tmp_path), log_name='container',
+                        command=executable('container') + ['--ros-args', '-r',
+                                                           '__node:=furuta_container'])
+    peer, stop = Peer(domain_id), threading.Event()
+    pool = concurrent.futures.ThreadPoolExecutor(1)
+    flood = pool.submit(_flood_states, domain_id, stop)
+    prefix = '/furuta_container/_container/'
+
+    def listed():
+        assert container.poll() is None, container.log()
+        return peer.call(ListNodes, prefix + 'list_nodes', ListNodes.Request(), timeout_s=30.0,
+                         resend_after_s=2.0).unique_ids
+
+    try:
+        commands = peer.collect(Float64MultiArray, COMMAND_TOPIC)
+        for cycle in range(20):
+            request = LoadNode.Request(package_name='furuta_ros',
+                                       plugin_name='furuta_ros::ControllerNode')
+            request.parameters = [Parameter('controller_type', value='lqr').to_parameter_msg()]
+            loaded = peer.call(LoadNode, prefix + 'load_node', request, timeout_s=30.0)
+            assert loaded is not None and loaded.success, (cycle, container.log())
+            answered = len(commands)
+            assert peer.wait_until(lambda: len(commands) > answered + 20, 30.0), (
+                cycle, container.log())
+            unload = UnloadNode.Request(unique_id=loaded.unique_id)
+            assert peer.call(UnloadNode, prefix + 'unload_node', unload, timeout_s=30.0)
+            assert peer.wait_until(lambda: not listed(), 30.0), (cycle, container.log())
+    finally:
+        stop.set()
+        sent = flood.result(timeout=30.0)
+        pool.shutdown()
+        peer.close()
+        container.stop()
+    log = container.log()
+    assert sent > 1000 and unclean_lines(log) == [], log
+    assert log.count('unloaded /controller') == 20, log
+
+
+def test_a_dead_containers_traceback_is_reported_with_its_place_in_the_package():
+    log = ('[INFO] loaded\nTraceback (most recent call last):\n'
+           '  File "/x/furuta_ros/nodes/container.py", line 154, in serve\n'
+           '  File "/x/furuta_ros/nodes/controller.py", line 224, in _on_state\n'
+           '  File "/x/rclpy/publisher.py", line 68, in publish\n'
+           'rclpy._rclpy_pybind11.InvalidHandle: cannot use Destroyable\n')
+    assert _last_words(log) == ('rclpy._rclpy_pybind11.InvalidHandle: cannot use Destroyable '
+                                '(in File "/x/furuta_ros/nodes/controller.py", line 224, '
+                                'in _on_state)')
+    assert _last_words('[ERROR] no such plugin\n') == '[ERROR] no such plugin'
+    assert _last_words('') == '(no output)'

@@ -35,7 +35,7 @@ from typing import Optional
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from .runtime import make_executor, Parameters, run_node, running, startup_error
+from .runtime import make_executor, Parameters, release, run_node, running, startup_error
 
 PACKAGE = 'furuta_ros'
 # plugin name -> (module of furuta_ros.nodes, class)
@@ -164,15 +164,17 @@ class Container(Node):
         return loaded.unloading or done or looped_once
 
     def _unload(self, loaded: Loaded, code: Optional[int] = None):
+        # Released first, as runtime.spin does for a node of its own: its close() is then its
+        # last word (the controller's zero command), with no queued callback after it.
         node = loaded.node
         close = getattr(node, 'close', None)
         try:
+            if self.executor is not None:
+                release(self.executor, node)
             if close is not None:
                 close()
         finally:
             code = getattr(node, 'exit_code', 0) if code is None else code
-            if self.executor is not None:
-                self.executor.remove_node(node)
             node.destroy_node()
             del self._loaded[loaded.uid]
             self.get_logger().info(f'unloaded {loaded.full_name} (uid {loaded.uid}): '

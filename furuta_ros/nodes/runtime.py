@@ -365,6 +365,23 @@ def spin(node, executor_kind='events', done=None):
         executor.shutdown(timeout_sec=1.0)
 
 
+def release(executor, node, timeout_s=5.0):
+    """
+    Remove ``node`` from ``executor``; return once the executor can call none of its callbacks.
+
+    rclpy's EventsExecutor lets go of a removed node's entities only when it next spins:
+    ``EventsExecutor::remove_node`` queues its entity update behind the events already queued
+    (rclpy events_executor.cpp, ``remove_node`` and ``wake``). A message that arrived before
+    then still reaches the node's callback, which, once the node is destroyed, raises
+    InvalidHandle at its first publish and ends the process. A task queued after the removal
+    runs after that update, so once it is done the node's entities are the executor's no more.
+    """
+    executor.remove_node(node)
+    if rclpy.ok(context=node.context):
+        executor.spin_until_future_complete(executor.create_task(lambda: None),
+                                            timeout_sec=timeout_s)
+
+
 def startup_error(error):
     """Return the one line that reports a start-up mistake, or None if ``error`` is no such."""
     if isinstance(error, ParameterError):

@@ -152,9 +152,8 @@ class GraphSession:
     def _check_alive(self, container):
         code = container.process.poll()
         if code is not None:
-            log = container.log_since(0).strip().splitlines()
             raise SessionError(f'{container.name} exited with {code}: '
-                               f'{log[-1] if log else "(no output)"}')
+                               f'{_last_words(container.log_since(0))}')
 
     def _call(self, container, client, request, timeout_s=LOAD_TIMEOUT_S):
         self._wait_for_service(container, client, timeout_s)
@@ -316,6 +315,22 @@ def _placement(spec, together):
         return 'together', 'events'
     kind = spec.parameters().get('executor', 'single' if spec.name == 'recorder' else 'events')
     return spec.name, kind
+
+
+def _last_words(log):
+    """
+    Return the last line of a container's ``log``; for a traceback, also the package's frame.
+
+    A traceback's last line names the error, not the place: its innermost frame in this
+    package's code does (the frames below it are rclpy's).
+    """
+    lines = log.strip().splitlines()
+    if not lines:
+        return '(no output)'
+    starts = [k for k, line in enumerate(lines) if line.startswith('Traceback')]
+    frames = [line.strip() for line in lines[starts[-1]:] if line.lstrip().startswith('File "')
+              and f'{os.sep}{PACKAGE}{os.sep}' in line] if starts else []
+    return f'{lines[-1]} (in {frames[-1]})' if frames else lines[-1]
 
 
 def _lines_of(log, name, shared):
