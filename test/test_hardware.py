@@ -275,6 +275,41 @@ def test_configure_lets_the_firmwares_velocity_estimate_settle_after_reset(tmp_p
     assert state[0] == 0.0 and abs(state[2]) < 0.1  # counted from zero, and at rest
 
 
+@pytest.mark.realtime
+def test_a_reset_starts_the_velocity_estimate_again_from_the_devices(tmp_path):
+    """
+    The fallen pendulum set up again in one step (the fake device's hold), then ~/reset.
+
+    The observer, carried on, read the step as hundreds of rad/s, and the first state after
+    the reset latched ``runaway`` again. Started again, it reads the device at rest.
+    """
+    port = str(tmp_path / 'tty')
+    device = FirmwareEmulator(PLANT, initial_state=(0.5, math.pi - 0.1, 0.0, 0.0))
+    loop = ExchangeLoop(ExchangeSettings(port=port, answer_timeout_s=0.05, link_timeout_s=1.0,
+                                         plant=PLANT), send=lambda message: None)
+
+    def next_state():
+        answer = loop.client.exchange(protocol.pack_step(False, 0),
+                                      protocol.Command(protocol.STEP))
+        state = loop.estimator.state(state_from_answer(answer, loop.settings.limits), answer,
+                                     0.0)
+        loop.supervisor.observe(state, time.monotonic(), 0.0)
+        return state
+
+    with pty_device(port, _wall_clock_responder, device):
+        try:
+            assert loop._request_configure(True)[0]
+            swinging = [next_state() for _ in range(100)]
+            device.place((0.0, math.radians(30.0), 0.0, 0.0))
+            assert loop._request_reset()[0]
+            after = [next_state() for _ in range(20)]
+        finally:
+            loop._close_port()
+    assert max(abs(s[3]) for s in swinging) > 0.1  # the observer ran: it follows the swing
+    assert max(abs(v) for s in after for v in s[2:]) < 1.0, after[:3]
+    assert not loop.supervisor.tripped, loop.supervisor.faults
+
+
 def _in_child(request, value, answer):
     # A thread started before the request: it must be pinned too (DDS starts its threads
     # before the fake device asks).

@@ -105,9 +105,25 @@ class Rig:
         """Call one of the driver's Trigger services; return the response."""
         return self.peer.call(Trigger, f'/hardware_driver/{service}', Trigger.Request())
 
+    def set_up_again(self, timeout_s=10.0):
+        """
+        Put the pendulum back at 30 deg; return once the driver reads it there.
+
+        As a person does before a reset: the reset is the word that the robot is set up.
+        """
+        latest = []
+        watch = self.peer.node.create_subscription(JointState, '/joint_states', latest.append,
+                                                   QoSProfile(depth=1))
+        assert self.peer.call(Trigger, '/fake_device/hold', Trigger.Request()).success
+        try:
+            assert self.peer.wait_until(lambda: latest and abs(
+                math.degrees(latest[-1].position[1]) - 30.0) < 0.5, timeout_s), self.driver.log()
+        finally:
+            self.peer.node.destroy_subscription(watch)
+
     def recover(self):
         """Set the fallen robot up again: pendulum back to 30 deg, controller and driver reset."""
-        assert self.peer.call(Trigger, '/fake_device/hold', Trigger.Request()).success
+        self.set_up_again()
         assert self.peer.call(Trigger, '/controller/reset', Trigger.Request()).success
         response = self.trigger('reset')
         assert response.success, response.message
@@ -391,7 +407,7 @@ def test_after_a_fault_the_controller_starts_afresh_when_torque_flows_again(rig_
     rig.peer.spin_for(3.0)
     assert rig.trigger('estop').success
     rig.peer.spin_for(2.0)  # zero torque: the pendulum falls, the law goes on learning
-    assert rig.peer.call(Trigger, '/fake_device/hold', Trigger.Request()).success
+    rig.set_up_again()
     assert rig.trigger('reset').success
     rig.wait_for_push()
     pushed = seconds(rig.truth[-1])
@@ -408,6 +424,8 @@ def test_a_runaway_arm_latches_zero_torque(rig_factory):
     rig = rig_factory(max_arm_velocity_radps=0.5)  # the catch from 30 deg moves faster
     level, message, _ = rig.wait_for_status(lambda s: 'runaway' in s[1], 30.0)
     assert level == 2, rig.driver.log()
+    assert rig.peer.wait_until(lambda: 'fault latched: runaway: arm at' in rig.driver.log(),
+                               5.0), rig.driver.log()
     rig.peer.spin_for(0.5)
     assert all(s.effort[0] == 0.0 for s in rig.states[-100:])
     # Recovery: the pendulum set up again, the fault cleared by ~/reset, torque flows again

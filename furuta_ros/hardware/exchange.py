@@ -312,6 +312,11 @@ class ExchangeLoop:
             return False, 'the port is not open: nothing to reset yet'
         cleared = self.supervisor.reset()
         self._command, self._command_ns = None, None  # a fresh command is needed
+        # A hand has set the robot up again, against the observer's model (as before the
+        # gate opens): its estimate starts again from the device's own velocities. Carried on,
+        # a pendulum set at its pose faster than the model's dynamics gave an estimate off by
+        # hundreds of rad/s, whose first state after the reset latched runaway again.
+        self.estimator.restart()
         return True, ('cleared: ' + ', '.join(sorted(cleared))) if cleared else 'no fault'
 
     def _request_release(self):
@@ -409,8 +414,10 @@ class ExchangeLoop:
         state = self.estimator.state(state_from_answer(answer, self.settings.limits), answer,
                                      protocol.fraction_of(negative, duty_u16))
         self._state = state
-        closed = self.supervisor.gate is None
+        closed, latched = self.supervisor.gate is None, len(self.supervisor.faults)
         self.supervisor.observe(state, measured_ns * 1e-9, applied)
+        if len(self.supervisor.faults) > latched:
+            self._report_latched(latched)
         if closed and self.supervisor.gate is not None:
             # Until now a hand may have held the pendulum, against the observer's model.
             self.estimator.restart()
@@ -427,6 +434,11 @@ class ExchangeLoop:
         if silent_s >= self.settings.link_timeout_s:
             self.supervisor.latch('link', f'no valid answer for {silent_s * 1e3:.0f} ms: '
                                           f'{self.client.last_error}')
+
+    def _report_latched(self, known):
+        """Say which faults the last state latched (after the ``known`` first ones)."""
+        for name, message in list(self.supervisor.faults.items())[known:]:
+            self.send(('warn', f'fault latched: {name}: {message}: zero torque until ~/reset'))
 
     # -- status --
     def status(self):
