@@ -42,9 +42,9 @@ $(abspath $(VENV))/ros2tools.env: $(STAMP) $(ROS2TOOLS)
 TEST_WORKERS ?= auto
 test: $(STAMP) $(ROS2TOOLS_ENV)
 	status=0; \
-	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup \
+	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q --durations=15 -n $(TEST_WORKERS) --dist loadgroup \
 	  --phase shared test || status=$$?; \
-	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q --phase alone test \
+	FURUTA_ROS2_ENV=$(ROS2TOOLS_ENV) $(PY) -m pytest -q --durations=15 --phase alone test \
 	  || { code=$$?; [ $$status -ne 0 ] || status=$$code; }; \
 	exit $$status
 
