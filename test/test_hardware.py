@@ -573,9 +573,14 @@ def test_supervisor_latches_limits_until_reset(state, fault):
     assert fault in supervisor.faults and supervisor.torque(1.0, 0.0, 0.0) == 0.0
     supervisor.observe((0.0, 0.0, 0.0, 0.0), 0.001, 0.0)  # back in range: still latched
     assert supervisor.tripped
+    assert [name for name, _ in supervisor.take_unreported()] == [fault]  # said once
+    supervisor.observe(state, 0.0015, 0.0)
+    assert supervisor.take_unreported() == []  # latched already: not said again
     assert fault in supervisor.reset() and supervisor.torque(1.0, 0.0, 0.0) == 0.0  # gate
     supervisor.observe((0.0, 0.0, 0.0, 0.0), 0.002, 0.0)
     assert supervisor.torque(1.0, 0.0, 0.0) == 1.0
+    supervisor.observe(state, 0.003, 0.0)  # after a reset, latched anew: said anew
+    assert [name for name, _ in supervisor.take_unreported()] == [fault]
 
 
 def test_supervisor_detects_frozen_encoders_only_under_torque():

@@ -383,6 +383,8 @@ def test_a_disconnect_is_a_fault_then_a_reconnect_then_a_reset(rig_factory):
     rig.set_fault('disconnect')
     level, message, values = rig.wait_for_status(lambda s: 'link' in s[2]['faults'])
     assert level == 2 and values['link'] == 'closed', message
+    assert rig.peer.wait_until(lambda: 'fault latched: link: ' in rig.driver.log(), 5.0), (
+        rig.driver.log())
     level, message, values = rig.wait_for_status(lambda s: s[2]['reconnects'] == '1', 15.0)
     assert values['link'] == 'open' and 'link' in values['faults'], rig.driver.log()
     rig.peer.spin_for(0.2)

@@ -179,6 +179,8 @@ class ExchangeLoop:
             if now >= next_status:
                 self._send_status()
                 next_status = now + int(self.settings.stats_period_s * 1e9)
+            if self.supervisor.unreported:  # latched in the last cycle or by a request
+                self._report_latched()
             if self.stopped or not self.configured:
                 continue
             if self.link is None:
@@ -414,10 +416,8 @@ class ExchangeLoop:
         state = self.estimator.state(state_from_answer(answer, self.settings.limits), answer,
                                      protocol.fraction_of(negative, duty_u16))
         self._state = state
-        closed, latched = self.supervisor.gate is None, len(self.supervisor.faults)
+        closed = self.supervisor.gate is None
         self.supervisor.observe(state, measured_ns * 1e-9, applied)
-        if len(self.supervisor.faults) > latched:
-            self._report_latched(latched)
         if closed and self.supervisor.gate is not None:
             # Until now a hand may have held the pendulum, against the observer's model.
             self.estimator.restart()
@@ -435,9 +435,9 @@ class ExchangeLoop:
             self.supervisor.latch('link', f'no valid answer for {silent_s * 1e3:.0f} ms: '
                                           f'{self.client.last_error}')
 
-    def _report_latched(self, known):
-        """Say which faults the last state latched (after the ``known`` first ones)."""
-        for name, message in list(self.supervisor.faults.items())[known:]:
+    def _report_latched(self):
+        """Say which faults have latched since the last report (any cause, any place)."""
+        for name, message in self.supervisor.take_unreported():
             self.send(('warn', f'fault latched: {name}: {message}: zero torque until ~/reset'))
 
     # -- status --

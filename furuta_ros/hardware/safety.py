@@ -139,6 +139,7 @@ class SafetySupervisor:
     def __init__(self, limits):
         self.limits = limits
         self.faults = {}  # name -> message, latched until reset()
+        self.unreported = []  # (name, message) of each fault latched since take_unreported()
         self.warnings = {}  # name -> message, as long as it holds
         self._positions = None
         self._unchanged_since = None
@@ -152,7 +153,14 @@ class SafetySupervisor:
 
     def latch(self, name, message):
         """Latch a fault (the first message of each kind is kept)."""
-        self.faults.setdefault(name, message)
+        if name not in self.faults:
+            self.faults[name] = message
+            self.unreported.append((name, message))
+
+    def take_unreported(self):
+        """Return the faults latched since the last call, in order, and forget them."""
+        taken, self.unreported = self.unreported, []
+        return taken
 
     def reset(self):
         """Clear the latched faults and the e-stop; return what was cleared."""
