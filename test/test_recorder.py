@@ -13,6 +13,7 @@ from furuta_ros.tools.run import graph_nodes
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 import yaml
 
@@ -389,7 +390,21 @@ def _stalled_lockstep_run(tmp_path, name):
     published = done_summary(plant.log(), 'plant_simulator')['published_states']
     with BagReader(str(bag)) as reader:
         counts = {topic: count for topic, (_, count) in reader.topics.items()}
-    return counts, published, recorder.log()
+        stamps = {
+            '/joint_states': [_stamp_ns(deserialize_message(m.data, JointState).header.stamp)
+                              for m in reader.messages(['/joint_states'])],
+            '/clock': [_stamp_ns(deserialize_message(m.data, Clock).clock)
+                       for m in reader.messages(['/clock'])]}
+    return counts, stamps, published, recorder.log()
+
+
+def _stamp_ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _is_first_steps(stamps_ns):
+    """Whether ``stamps_ns`` are the run's first steps, 1 ms apart from 0, none missing."""
+    return np.array_equal(stamps_ns, np.arange(len(stamps_ns)) * 1_000_000)
 
 
 @pytest.mark.realtime
@@ -401,17 +416,26 @@ def test_a_recorder_stopped_for_3_s_in_a_lockstep_run_loses_no_state(tmp_path):
     the 3 s it was stopped for idleness, and, once resumed, closed while Fast DDS was still
     resending what its stopped reader had missed (558 of 8001 states recorded).
 
-    Fast DDS does not always resend: in one fresh-clone suite the plant's writers (states and
-    clock) resent nothing in the 10 s after the resume, and the bag held the 747 states from
-    before the stop, the plant's acknowledgement wait timing out (the same as the
-    controller's commands in 3 of 8 runs, docs/running.md). Such a run is allowed once, and
-    only as that prefix: then a second run must keep every state.
+    Fast DDS does not always resend: in two fresh-clone suites the plant's writers (states and
+    clock) resent nothing in the 10 s after the resume, and the bag held the states from before
+    the stop (747 in one, 398 in the other), the plant's acknowledgement wait timing out (as
+    with the controller's commands held 10000 deep in 3 of 8 runs, docs/running.md). A bare
+    rclpy pair (RELIABLE, KEEP_LAST 10000, at 20 Hz or 1 kHz, its reader stopped 3 s) had
+    every sample resent in 9 of 9 trials: the cause is not found. Such a run is allowed once,
+    and only as a prefix: the first states and clocks, none missing in between (the stop can
+    fall between a step's /clock and its state, so the two counts may differ by one). Then a
+    second run must keep every state.
     """
-    counts, published, log = _stalled_lockstep_run(tmp_path, 'stalled')
+    counts, stamps, published, log = _stalled_lockstep_run(tmp_path, 'stalled')
     if counts['/joint_states'] != published:
         # The middleware's failure mode, not a hole: the recorder kept what came before the
-        # stop, one /clock per state, and said what it recorded.
-        assert 0 < counts['/joint_states'] == counts['/clock'] < published, log
-        assert f"/joint_states {counts['/joint_states']}," in log, log
-        counts, published, log = _stalled_lockstep_run(tmp_path, 'stalled_again')
+        # stop, and said what it recorded.
+        states, clocks = counts['/joint_states'], counts['/clock']
+        assert 0 < states < published and 0 < clocks < published, log
+        assert abs(states - clocks) <= 1, log
+        assert _is_first_steps(stamps['/joint_states']), log
+        assert _is_first_steps(stamps['/clock']), log
+        assert f'/joint_states {states},' in log, log
+        counts, stamps, published, log = _stalled_lockstep_run(tmp_path, 'stalled_again')
+    assert _is_first_steps(stamps['/joint_states']), log
     assert counts['/joint_states'] == counts['/clock'] == published == 8001, log
