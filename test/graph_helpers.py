@@ -49,6 +49,7 @@ class Peer:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.subscriptions = {}
+        self._clients = {}
 
     def collect(self, msg_type, topic, qos=LOSSLESS):
         """Subscribe and return the list the messages are appended to."""
@@ -107,7 +108,11 @@ class Peer:
         rmw_response.cpp:153 of the Jazzy wheel): on a loaded host the first call of a client
         made just after the server appeared can get no answer at all.
         """
-        client = self.node.create_client(srv_type, name)
+        # One client per service: each new client's first call is the one at risk.
+        key = (srv_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(srv_type, name)
+        client = self._clients[key]
         if not client.wait_for_service(timeout_sec=timeout_s):
             return None
         deadline = time.monotonic() + timeout_s

@@ -277,7 +277,8 @@ def _set(peer, name, value):
     field = 'integer_value' if isinstance(value, int) else 'double_value'
     parameter = Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))
     response = peer.call(SetParameters, '/controller/set_parameters',
-                         SetParameters.Request(parameters=[parameter]), timeout_s=30.0)
+                         SetParameters.Request(parameters=[parameter]), timeout_s=30.0,
+                         resend_after_s=2.0)  # the same answer if sent twice
     assert response is not None, f'no answer from /controller/set_parameters for {name}'
     return response.results[0]
 

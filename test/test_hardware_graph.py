@@ -33,6 +33,9 @@ OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                      reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
+# A setting, a hold or a controller reset may be sent twice: asked again after 2 s without an
+# answer (graph_helpers.Peer.call: a server can drop its first answer to a new client).
+RESEND_S = 2.0
 PAPER_FAKE_FILES = ('fake_device.yaml', DEFAULT_PLANT_FILE, 'fake_device_paper.yaml')
 
 
@@ -98,7 +101,8 @@ class Rig:
         """Set the fake device's ``fault`` parameter (as ``ros2 param set`` does)."""
         request = SetParameters.Request(
             parameters=[Parameter('fault', value=kind).to_parameter_msg()])
-        response = self.peer.call(SetParameters, '/fake_device/set_parameters', request)
+        response = self.peer.call(SetParameters, '/fake_device/set_parameters', request,
+                                  resend_after_s=RESEND_S)
         assert response is not None and response.results[0].successful
 
     def trigger(self, service):
@@ -114,7 +118,8 @@ class Rig:
         latest = []
         watch = self.peer.node.create_subscription(JointState, '/joint_states', latest.append,
                                                    QoSProfile(depth=1))
-        assert self.peer.call(Trigger, '/fake_device/hold', Trigger.Request()).success
+        assert self.peer.call(Trigger, '/fake_device/hold', Trigger.Request(),
+                              resend_after_s=RESEND_S).success
         try:
             assert self.peer.wait_until(lambda: latest and abs(
                 math.degrees(latest[-1].position[1]) - 30.0) < 0.5, timeout_s), self.driver.log()
@@ -124,7 +129,8 @@ class Rig:
     def recover(self):
         """Set the fallen robot up again: pendulum back to 30 deg, controller and driver reset."""
         self.set_up_again()
-        assert self.peer.call(Trigger, '/controller/reset', Trigger.Request()).success
+        assert self.peer.call(Trigger, '/controller/reset', Trigger.Request(),
+                              resend_after_s=RESEND_S).success
         response = self.trigger('reset')
         assert response.success, response.message
         return response

@@ -27,6 +27,10 @@ from .graph_helpers import Graph, next_domain
 
 pytestmark = pytest.mark.graph
 
+# A call that may be sent twice is sent again after this long without an answer
+# (graph_helpers.Peer.call).
+RESEND_AFTER_S = 2.0
+
 
 def _stamp_ns(ns):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -49,7 +53,8 @@ def _set(peer, node, name, value):
     field, kind = kinds[type(value)]
     parameter = Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))
     response = peer.call(SetParameters, f'/{node}/set_parameters',
-                         SetParameters.Request(parameters=[parameter]))
+                         SetParameters.Request(parameters=[parameter]),
+                         resend_after_s=RESEND_AFTER_S)  # the same answer if sent twice
     return response.results[0]
 
 
@@ -285,10 +290,6 @@ def test_a_recorder_refuses_an_existing_bag_in_one_line(graph, tmp_path):
     process = graph.start('recorder', output=str(tmp_path / 'bag'))
     assert process.popen.wait(timeout=30) == 2
     assert 'exists already' in process.log().splitlines()[-1]
-
-
-# A lifecycle call without an answer this long is sent again (graph_helpers.Peer.call).
-RESEND_AFTER_S = 2.0
 
 
 def test_an_unavailable_lifecycle_transition_is_refused_and_the_driver_runs_on(graph, peer):
