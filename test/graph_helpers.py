@@ -38,6 +38,11 @@ def next_domain():
     raise RuntimeError('every test domain 1..19 is leased')
 
 
+# A call whose answer is the same when sent twice is sent again after this long without an
+# answer (Peer.call's resend_after_s: a server can drop its first answer to a new client).
+RESEND_S = 2.0
+
+
 class Peer:
     """An rclpy node in the test process, on the test's domain."""
 

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .graph_helpers import next_domain
+from .graph_helpers import next_domain, RESEND_S
 
 pytestmark = pytest.mark.graph
 
@@ -278,7 +278,7 @@ def _set(peer, name, value):
     parameter = Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))
     response = peer.call(SetParameters, '/controller/set_parameters',
                          SetParameters.Request(parameters=[parameter]), timeout_s=30.0,
-                         resend_after_s=2.0)  # the same answer if sent twice
+                         resend_after_s=RESEND_S)
     assert response is not None, f'no answer from /controller/set_parameters for {name}'
     return response.results[0]
 
@@ -286,7 +286,8 @@ def _set(peer, name, value):
 @pytest.mark.parametrize('mode,accepted', [('balance', False), ('swingup', True)])
 def test_the_swing_up_service_works_in_swingup_mode_only(graph, peer, mode, accepted):
     graph.start('controller', mode=mode)
-    response = peer.call(Trigger, '/controller/swing_up', Trigger.Request(), timeout_s=30.0)
+    response = peer.call(Trigger, '/controller/swing_up', Trigger.Request(), timeout_s=30.0,
+                         resend_after_s=RESEND_S)
     assert response is not None and response.success == accepted, response
     assert ('mode:=swingup' in response.message) != accepted
 
@@ -298,7 +299,7 @@ def test_gains_change_at_runtime_and_bad_values_are_refused(graph, peer):
     assert not refused.successful and 'kv' in refused.reason
     assert not _set(peer, 'dual_ann.hidden_neurons', 3).successful  # a size: read-only
     assert not _set(peer, 'max_torque_nm', 0.0).successful
-    reset = peer.call(Trigger, '/controller/reset', Trigger.Request())
+    reset = peer.call(Trigger, '/controller/reset', Trigger.Request(), resend_after_s=RESEND_S)
     assert reset is not None and reset.success
 
 
@@ -308,7 +309,8 @@ def test_plant_reset_service_returns_to_the_initial_state(graph, peer):
     states = peer.collect(JointState, '/joint_states')
     assert peer.wait_until(lambda: len(states) > 300)  # falling with zero torque
     assert abs(states[-1].position[1]) > math.radians(31.0)
-    assert peer.call(Trigger, '/plant_simulator/reset', Trigger.Request()).success
+    assert peer.call(Trigger, '/plant_simulator/reset', Trigger.Request(),
+                     resend_after_s=RESEND_S).success
     count = len(states)
 
     def back_at_30_deg():

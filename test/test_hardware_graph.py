@@ -25,7 +25,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from .graph_helpers import Graph, lease, next_domain, PauseProbe, Peer
+from .graph_helpers import Graph, lease, next_domain, PauseProbe, Peer, RESEND_S
 
 pytestmark = pytest.mark.realtime
 
@@ -33,9 +33,6 @@ OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                      reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
-# A setting, a hold or a controller reset may be sent twice: asked again after 2 s without an
-# answer (graph_helpers.Peer.call: a server can drop its first answer to a new client).
-RESEND_S = 2.0
 PAPER_FAKE_FILES = ('fake_device.yaml', DEFAULT_PLANT_FILE, 'fake_device_paper.yaml')
 
 

@@ -23,13 +23,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .graph_helpers import Graph, next_domain
+from .graph_helpers import Graph, next_domain, RESEND_S
 
 pytestmark = pytest.mark.graph
-
-# A call that may be sent twice is sent again after this long without an answer
-# (graph_helpers.Peer.call).
-RESEND_AFTER_S = 2.0
 
 
 def _stamp_ns(ns):
@@ -54,7 +50,7 @@ def _set(peer, node, name, value):
     parameter = Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))
     response = peer.call(SetParameters, f'/{node}/set_parameters',
                          SetParameters.Request(parameters=[parameter]),
-                         resend_after_s=RESEND_AFTER_S)  # the same answer if sent twice
+                         resend_after_s=RESEND_S)  # the same answer if sent twice
     return response.results[0]
 
 
@@ -79,7 +75,8 @@ def test_the_controller_refuses_absurd_states_and_reset_forgets_the_stream(graph
     pub.publish(_state(now - 5 * 10**8))
     peer.spin_for(0.3)
     assert len(commands) == 2
-    response = peer.call(Trigger, '/controller/reset', Trigger.Request())
+    response = peer.call(Trigger, '/controller/reset', Trigger.Request(),
+                         resend_after_s=RESEND_S)
     assert response.success and 'stamp' in response.message
     pub.publish(_state(now - 4 * 10**8))
     assert peer.wait_until(lambda: len(commands) == 3, 5.0)
@@ -301,12 +298,12 @@ def test_an_unavailable_lifecycle_transition_is_refused_and_the_driver_runs_on(g
         request = ChangeState.Request()
         request.transition.id = transition_id
         response = peer.call(ChangeState, '/hardware_driver/change_state', request,
-                             resend_after_s=RESEND_AFTER_S)  # refused again if sent twice
+                             resend_after_s=RESEND_S)  # refused again if sent twice
         assert response is not None and not response.success
     request = ChangeState.Request()
     request.transition.label = 'configure'
     response = peer.call(ChangeState, '/hardware_driver/change_state', request,
-                         resend_after_s=RESEND_AFTER_S)  # fails again if sent twice
+                         resend_after_s=RESEND_S)  # fails again if sent twice
     # The port does not exist: a failed configure, no crash.
     assert response is not None and not response.success
     peer.spin_for(0.5)
