@@ -2,6 +2,7 @@
 
 import concurrent.futures
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -93,6 +94,35 @@ def test_a_dead_container_ends_the_session_with_its_reason(tmp_path):
         session.containers['controller'].process.popen.wait()
         with pytest.raises(SessionError, match='controller_container exited with -9'):
             run_scenario('nominal', 'lqr', 'lockstep', duration_s=0.2, session=session)
+
+
+def test_a_query_left_unanswered_is_sent_again_and_its_answer_taken(tmp_path):
+    """
+    The container stopped (SIGSTOP) for 2.5 s: list_nodes is resent each second, then answered.
+
+    The path a query takes when a container drops its answer (GraphSession._confirm_matched):
+    the unanswered requests are forgotten, the answers to them that come late are ignored.
+    """
+    with GraphSession(domain_id=next_domain(), log_dir=str(tmp_path / 'containers')) as session:
+        run_scenario('nominal', 'lqr', 'lockstep', duration_s=0.2, session=session)
+        container = session.containers['controller']
+        sent = []
+        send = container.list.call_async
+        container.list.call_async = lambda request: sent.append(request) or send(request)
+        pid = container.process.popen.pid
+        os.kill(pid, signal.SIGSTOP)
+        resume = threading.Timer(2.5, os.kill, (pid, signal.SIGCONT))
+        resume.start()
+        try:
+            assert session._listed(container) == set()  # the run's nodes are unloaded
+        finally:
+            resume.cancel()
+            os.kill(pid, signal.SIGCONT)
+        assert len(sent) >= 3, len(sent)
+        session.collector.spin_for(0.2)  # the answered request's done callback runs
+        assert not container.list._pending_requests  # the unanswered ones are forgotten
+        run = run_scenario('nominal', 'lqr', 'lockstep', duration_s=0.2, session=session)
+        assert all(code == 0 for code in run.exit_codes.values()), run.exit_codes
 
 
 def test_furuta_ros_run_takes_several_scenarios(tmp_path):

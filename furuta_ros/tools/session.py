@@ -33,6 +33,7 @@ __all__ = ['GraphSession', 'SessionError', 'sessions_available']
 CONTRACT_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, DISTURBANCE_TOPIC, CLOCK_TOPIC)
 _UNLOADED = re.compile(r'\]: unloaded /?(\S+) \(uid (\d+)\): exit (-?\d+)')
 LOAD_TIMEOUT_S = 30.0  # a load builds a node: parameters, endpoints (a loaded machine: seconds)
+QUERY_RESEND_S = 1.0  # a query (list_nodes) without an answer this long is sent again
 
 
 class SessionError(RuntimeError):
@@ -134,7 +135,23 @@ class GraphSession:
             container = _Container(role, executor_kind, self.env, self.log_dir, self.collector)
             self.containers[role] = container
             self._wait_for_service(container, container.load, LOAD_TIMEOUT_S)
+            self._confirm_matched(container)
         return self.containers[role]
+
+    def _confirm_matched(self, container):
+        """
+        Return once the container has matched the response readers of our three clients.
+
+        A server answers a client whose response reader it has not matched yet into the void
+        (rmw_fastrtps: "client will not receive response", rmw_response.cpp:153), and a load
+        cannot be sent twice (two nodes). A query can: list_nodes, sent until answered. Our
+        participant announces its readers through one reliable SEDP subscriptions writer
+        (Fast DDS EDPSimple.cpp, c_EntityId_SEDPSubWriter), in the order they were made: a
+        container that has matched the list client's reader, made last, has matched the load
+        and unload clients' too.
+        """
+        self._call(container, container.list, container.types[2].Request(),
+                   resend_after_s=QUERY_RESEND_S)
 
     def _wait_for_service(self, container, client, timeout_s):
         self._wait_until(container, client.service_is_ready, f'no {client.srv_name}',
@@ -155,12 +172,33 @@ class GraphSession:
             raise SessionError(f'{container.name} exited with {code}: '
                                f'{_last_words(container.log_since(0))}')
 
-    def _call(self, container, client, request, timeout_s=LOAD_TIMEOUT_S):
+    def _call(self, container, client, request, timeout_s=LOAD_TIMEOUT_S, resend_after_s=None):
+        """Call and return the answer; ``resend_after_s``: send again after that long."""
         self._wait_for_service(container, client, timeout_s)
-        future = client.call_async(request)
-        self._wait_until(container, future.done, f'no answer from {client.srv_name}',
-                         timeout_s, lambda: self.collector.executor.spin_once(timeout_sec=0.01))
-        return future.result()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            future = client.call_async(request)
+            left_s = deadline - time.monotonic()
+            if resend_after_s is None or left_s <= resend_after_s:
+                self._wait_until(container, future.done, f'no answer from {client.srv_name}',
+                                 max(left_s, 0.0), self._spin_briefly)
+                return future.result()
+            if self._answered(container, future, resend_after_s):
+                return future.result()
+            client.remove_pending_request(future)
+
+    def _answered(self, container, future, timeout_s):
+        """Spin until ``future`` is done (True) or ``timeout_s`` has passed (False)."""
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            self._check_alive(container)
+            if time.monotonic() > deadline:
+                return False
+            self._spin_briefly()
+        return True
+
+    def _spin_briefly(self):
+        self.collector.executor.spin_once(timeout_sec=0.01)
 
     def _load(self, spec, container):
         request = container.types[0].Request()
@@ -174,7 +212,8 @@ class GraphSession:
         return container, response.unique_id, None
 
     def _listed(self, container):
-        response = self._call(container, container.list, container.types[2].Request())
+        response = self._call(container, container.list, container.types[2].Request(),
+                              resend_after_s=QUERY_RESEND_S)
         return set(response.unique_ids)
 
     def _unload(self, container, uid):
