@@ -159,12 +159,18 @@ class GraphSession:
 
     def _wait_until(self, container, ready, missing, timeout_s, spin):
         """Spin until ``ready()``; SessionError once the container exits or time is up."""
+        if not self._spun_until(container, ready, timeout_s, spin):
+            raise SessionError(f'{container.name}: {missing} within {timeout_s:g} s')
+
+    def _spun_until(self, container, ready, timeout_s, spin):
+        """Spin until ``ready()`` (True) or for ``timeout_s`` (False), the container alive."""
         deadline = time.monotonic() + timeout_s
         while not ready():
             self._check_alive(container)
             if time.monotonic() > deadline:
-                raise SessionError(f'{container.name}: {missing} within {timeout_s:g} s')
+                return False
             spin()
+        return True
 
     def _check_alive(self, container):
         code = container.process.poll()
@@ -183,19 +189,9 @@ class GraphSession:
                 self._wait_until(container, future.done, f'no answer from {client.srv_name}',
                                  max(left_s, 0.0), self._spin_briefly)
                 return future.result()
-            if self._answered(container, future, resend_after_s):
+            if self._spun_until(container, future.done, resend_after_s, self._spin_briefly):
                 return future.result()
             client.remove_pending_request(future)
-
-    def _answered(self, container, future, timeout_s):
-        """Spin until ``future`` is done (True) or ``timeout_s`` has passed (False)."""
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            self._check_alive(container)
-            if time.monotonic() > deadline:
-                return False
-            self._spin_briefly()
-        return True
 
     def _spin_briefly(self):
         self.collector.executor.spin_once(timeout_sec=0.01)
